@@ -37,7 +37,9 @@ Lockstep rules
 2. The autopilot answers every ODOMETRY with exactly one RawCommand (zeros while
    disarmed). Its control rate therefore equals the sim-link (ODOMETRY) rate.
 3. The plant applies that command at t_k, advances one sim-link period (several
-   physics steps) to t_{k+1} and sends ODOMETRY(k+1).
+   physics steps) to t_{k+1} and sends ODOMETRY(k+1); only then the esc.Status
+   and NodeStatus due at t_{k+1}, so they are off the answer's critical path
+   (the autopilot likewise reads the bus after it has answered).
 4. Until the first answer the plant holds t = 0 and re-sends ODOMETRY(0)
    once a second (the autopilot may start later). After that, if no answer
    comes within the ESC command timeout in wall time, the plant reports it,

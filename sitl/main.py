@@ -314,11 +314,10 @@ class PlantRunner:
             self._apply_commands(zero=False)
             for _ in range(self.n):
                 plant.step()
+            if not self._done():
+                self._send_odometry()
+                gate.odometry_sent(time.monotonic())
             self._period_end()
-            if self._done():
-                break
-            self._send_odometry()
-            gate.odometry_sent(time.monotonic())
 
     def _hear_out(self) -> None:
         """Process the bus for RESYNC_QUIET_S wall seconds with simulation time held.

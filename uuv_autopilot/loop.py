@@ -10,11 +10,11 @@ task                rate         budget us  what
 ==================  ===========  =========  ===============================================
 sim_link_input      control      200        newest ODOMETRY (real time; lockstep: the tick's)
 mavlink_input       every pass   1000       GCS messages: commands, targets, params, sticks
-can_poll            every pass   500        ESC Status / NodeStatus, own NodeStatus
 failsafe            every pass   100        failsafe decisions (failsafe.py), applied
 mode_reference      control      200        the mode's setpoint, free axes follow the state
 controller          control      1500       reference models + law + adaptation + allocation
 send_thrust         control      300        one RawCommand (zeros when not controlling)
+can_poll            every pass   500        ESC Status / NodeStatus, own NodeStatus
 controller_log      control      200        one row of the controller log
 telemetry           50 Hz        2000       streams due on each link, PARAM_VALUE lists
 param_flush         1 Hz         20000      write changed parameters (atomic)
@@ -23,7 +23,10 @@ status_line         1 Hz         300        one machine-readable status line (st
 
 A pass is a control tick (all tasks) or, in lockstep while no ODOMETRY comes,
 an idle pass every IDLE_WAKE_S (the non-control tasks): the ground station,
-the CAN bus and the failsafes are served even when the plant is gone.
+the CAN bus and the failsafes are served even when the plant is gone. The bus
+is read after the RawCommand went out, not before: ESC health one pass old is
+as good for the failsafes and the allocation, and reading some eight frames
+(the ESCs' Status and our own echo) no longer delays the answer to the plant.
 
 Clocks. Real time (:class:`~uuv_autopilot.clock.WallClock`): a tick every
 control period on absolute deadlines, the newest state taken, a RawCommand
@@ -363,11 +366,11 @@ class Autopilot:
             #    task               rate          budget_us  what
             Task("sim_link_input", CONTROL, 200, self._sim_link_input),
             Task("mavlink_input", EVERY_PASS, 1000, self._mavlink_input),
-            Task("can_poll", EVERY_PASS, 500, self._can_poll),
             Task("failsafe", EVERY_PASS, 100, self._failsafe),
             Task("mode_reference", CONTROL, 200, self._mode_reference),
             Task("controller", CONTROL, 1500, self._control),
             Task("send_thrust", CONTROL, 300, self._send_thrust),
+            Task("can_poll", EVERY_PASS, 500, self._can_poll),
             Task("controller_log", CONTROL, 200, self._log_row),
             Task("telemetry", TELEMETRY_HZ, 2000, self._telemetry),
             Task("param_flush", 1.0, 20000, self._param_flush),
