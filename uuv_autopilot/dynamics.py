@@ -55,8 +55,8 @@ def make_derivative(model: Model) -> Callable[[State13, Sequence[float], Sequenc
     The model's constants are bound to locals once, so that one evaluation
     is a few microseconds of float arithmetic (it runs four times per RK4 step).
     """
-    M = model.M
-    Mi = model.M_inv
+    mass = model.mass_times
+    inverse_mass = model.inverse_mass_times
     dl = model.d_lin
     dq = model.d_quad
     W, B = model.W, model.B
@@ -64,9 +64,6 @@ def make_derivative(model: Model) -> Callable[[State13, Sequence[float], Sequenc
     ax = W * model.r_g[0] - B * model.r_b[0]
     ay = W * model.r_g[1] - B * model.r_b[1]
     az = W * model.r_g[2] - B * model.r_b[2]
-
-    def mv(m, x0, x1, x2, x3, x4, x5):
-        return [r[0] * x0 + r[1] * x1 + r[2] * x2 + r[3] * x3 + r[4] * x4 + r[5] * x5 for r in m]
 
     def derivative(s: State13, tau: Sequence[float], current_ned: Sequence[float]) -> State13:
         _, _, _, e, ex, ey, ez, u, v, w, p, qq, r = s
@@ -84,7 +81,7 @@ def make_derivative(model: Model) -> Callable[[State13, Sequence[float], Sequenc
         wc = r02 * cn + r12 * ce + r22 * cd
         ur, vr, wr = u - uc, v - vc, w - wc
         # [a; b] = M nu_rel; C(nu_rel) nu_rel = [w x a ; v x a + w x b] (eq. 11)
-        a0, a1, a2, b0, b1, b2 = mv(M, ur, vr, wr, p, qq, r)
+        a0, a1, a2, b0, b1, b2 = mass((ur, vr, wr, p, qq, r))
         c0 = qq * a2 - r * a1
         c1 = r * a0 - p * a2
         c2 = p * a1 - qq * a0
@@ -102,7 +99,7 @@ def make_derivative(model: Model) -> Callable[[State13, Sequence[float], Sequenc
         rhs3 = tau[3] - c3 - (dl[3] + dq[3] * abs(p)) * p - g3
         rhs4 = tau[4] - c4 - (dl[4] + dq[4] * abs(qq)) * qq - g4
         rhs5 = tau[5] - c5 - (dl[5] + dq[5] * abs(r)) * r - g5
-        n0, n1, n2, n3, n4, n5 = mv(Mi, rhs0, rhs1, rhs2, rhs3, rhs4, rhs5)  # eq. (9)
+        n0, n1, n2, n3, n4, n5 = inverse_mass((rhs0, rhs1, rhs2, rhs3, rhs4, rhs5))  # eq. (9)
         # d/dt nu_c = -omega x nu_c
         n0 -= qq * wc - r * vc
         n1 -= r * uc - p * wc

@@ -88,6 +88,7 @@ class Model:
         object.__setattr__(self, "d_quad", tuple(float(v) for v in self.d_quad))
         object.__setattr__(self, "_M_inv", _invert(self.M))
         object.__setattr__(self, "_mv", _bind_mass_times(self.M))
+        object.__setattr__(self, "_minv_v", None if self._M_inv is None else _bind_mass_times(self._M_inv))
         object.__setattr__(self, "_inverse_dynamics", _bind_inverse_dynamics(self))
 
     @classmethod
@@ -112,6 +113,12 @@ class Model:
     def mass_times(self, x: Vec) -> tuple[float, ...]:
         """M x, with M of eq. (10)."""
         return self._mv(x)
+
+    def inverse_mass_times(self, x: Vec) -> tuple[float, ...]:
+        """M^-1 x (eq. 9 solved for nu_dot)."""
+        if self._minv_v is None:
+            raise ValueError("M is not symmetric positive definite, so it has no inverse here")
+        return self._minv_v(x)
 
     def coriolis_times(self, nu: Vec, x: Vec) -> Vec6:
         """C(nu) x with C as in eq. (11), without forming C.
@@ -183,7 +190,7 @@ class Model:
 
 
 def _bind_mass_times(M: tuple[tuple[float, ...], ...]):
-    """x -> M x; a diagonal M (the common case) skips its 30 zero products."""
+    """x -> M x; a diagonal M (the common case, and then also M^-1) skips its 30 zero products."""
     if all(M[i][j] == 0.0 for i in range(6) for j in range(6) if i != j):
         m0, m1, m2, m3, m4, m5 = (M[i][i] for i in range(6))
         return lambda x: (m0 * x[0], m1 * x[1], m2 * x[2], m3 * x[3], m4 * x[4], m5 * x[5])

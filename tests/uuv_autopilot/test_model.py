@@ -142,6 +142,16 @@ def test_m_inv_is_inverse_of_m(seed):
     np.testing.assert_allclose(np.array(model.M_inv) @ np.array(model.M), np.eye(6), atol=1e-10)
 
 
+@given(vec6, seeds, st.booleans())
+def test_inverse_mass_times_undoes_mass_times(x, seed, diagonal):
+    model = coupled_model(seed)
+    if diagonal:  # the diagonal fast path, as for both shipped vehicles
+        model = Model(M=np.diag(np.diag(model.M)).tolist(), d_lin=model.d_lin, d_quad=model.d_quad,
+                      W=model.W, B=model.B, r_g=model.r_g, r_b=model.r_b)
+    np.testing.assert_allclose(model.inverse_mass_times(model.mass_times(x)), x, atol=1e-9)
+    np.testing.assert_allclose(model.inverse_mass_times(x), np.array(model.M_inv) @ x, atol=1e-12)
+
+
 @given(vec6, seeds)
 def test_kinetic_energy_is_half_nu_m_nu(nu, seed):
     model = coupled_model(seed)
@@ -155,6 +165,8 @@ def test_m_inv_of_a_singular_m_says_what_is_wrong():
     )
     with pytest.raises(ValueError, match="positive definite"):
         model.M_inv
+    with pytest.raises(ValueError, match="positive definite"):
+        model.inverse_mass_times((1.0,) * 6)
 
 
 def test_model_rejects_wrong_shapes():
