@@ -18,9 +18,11 @@ pause of this shared machine does not move it. Sections (``--only NAME``):
   the achieved rate and the error of each control period against the
   nominal one, measured at the CAN bus (the RawCommand of every tick, stamped
   on arrival); CPU per process at 100 Hz (utime + stime from /proc/PID/stat).
-- latency: a SET_POSITION_TARGET_LOCAL_NED from a ground station to the first
-  RawCommand on the bus whose values change (paper vehicle at rest in GUIDED:
-  zero thrust, so the first tick that acts on the target changes them).
+- latency: a SET_POSITION_TARGET_LOCAL_NED from a ground station, sent at a
+  random phase of the control period, to the first RawCommand on the bus whose
+  values change (paper vehicle at rest in GUIDED: zero thrust, so the first
+  tick that acts on the target changes them); with the rate of machine stalls
+  a probe process saw meanwhile, and the p99 of the targets no stall overlapped.
 - loop: one whole autopilot loop iteration (tools.autopilot_bench), and the
   work per control tick the autopilot reports itself (LOOP_US) in a running
   stack at 100 Hz and 400 Hz.
@@ -408,18 +410,33 @@ def realtime_figures() -> list[Figure]:
     return out
 
 
-def latency_figures(*, samples: int = 30) -> list[Figure]:
-    """Target sent -> first RawCommand whose values differ from the steady ones before it (CLOCK_MONOTONIC)."""
+def latency_figures(*, samples: int = 50) -> list[Figure]:
+    """Target sent -> first RawCommand whose values differ from the steady ones before it (CLOCK_MONOTONIC).
+
+    Each target goes out at a random phase of the control period (a ground
+    station is not synchronised with the autopilot), so the figures spread over
+    one period plus the work of a tick. A stall probe runs alongside: the
+    targets that no machine stall overlapped get a p99 of their own, which
+    tells the software's tail from this VM's pauses.
+    """
+    import random
+
+    from tools.stall_probe import StallProbe, overlaps
+
     n = 5 if QUICK else samples
-    lat_ms = []
+    phase = random.Random(0)
+    lat_ms: list[float] = []
+    clean_ms: list[float] = []
     unsteady = 0
-    with _StackSession(clock="realtime", rate_hz=100.0, vehicle="paper", listen=True) as session:
+    with StallProbe(threshold_s=0.002) as probe, _StackSession(clock="realtime", rate_hz=100.0, vehicle="paper", listen=True) as session:
         session.serve(6.0 if QUICK else 12.0)
+        windows = []
         for k in range(n + 1):
             before = session.raw_commands(0.1)
             if len(before) < 3:
                 raise RuntimeError("fewer than 3 RawCommands in 100 ms while holding at 100 Hz")
             steady = before[-1][1]
+            time.sleep(phase.uniform(0.0, 0.01))
             t_send = time.monotonic()
             session.gcs.send_position_target((0.3 * (k % 2), 0.0, 2.0), yaw_rad=0.0)
             after = session.raw_commands(0.1)
@@ -430,16 +447,29 @@ def latency_figures(*, samples: int = 30) -> list[Figure]:
                 unsteady += 1  # the thrust was still moving: a change would not be the target's
             elif changed is not None:
                 lat_ms.append((changed - t_send) * 1e3)
+                windows.append((t_send, changed))
             session.serve(2.0)
+        run_s = time.monotonic() - windows[0][0] if windows else 0.0
+    for (t_send, changed), ms in zip(windows, lat_ms):
+        if not overlaps(probe.stalls, t_send - 0.001, changed):
+            clean_ms.append(ms)
     lat_ms.sort()
+    clean_ms.sort()
     if len(lat_ms) < (1 if QUICK else max(3, n // 2)):
         raise RuntimeError(f"only {len(lat_ms)} of {n} targets measured ({unsteady} with the thrust still moving)")
-    return [
+    out = [
         Figure("latency", f"GCS target -> first RawCommand reflecting it, 100 Hz real time, p50 ({len(lat_ms)} targets)",
                _p(lat_ms, 0.5), "ms"),
         Figure("latency", "GCS target -> first RawCommand reflecting it, 100 Hz real time, p99",
                _p(lat_ms, 0.99), "ms", "<= 11 ms (one period + 1 ms)"),
+        Figure("latency", "  the same, max", lat_ms[-1], "ms"),
+        Figure("latency", "stalls > 2 ms a probe process saw meanwhile (VM pauses, both cores busy)",
+               len(probe.stalls) / run_s if run_s > 0 else 0.0, "per s"),
     ]
+    if clean_ms:
+        out.append(Figure("latency", f"  p99 of the {len(clean_ms)} targets no stall overlapped",
+                          _p(clean_ms, 0.99), "ms", "<= 11 ms (one period + 1 ms)"))
+    return out
 
 
 def autopilot_figures() -> list[Figure]:
