@@ -12,6 +12,9 @@ lockstep rules). Two clocks:
   plant holds t = 0 (re-sending ODOMETRY(0) once a second); after that, no
   answer within ``--esc-timeout`` wall seconds means a stall: it says so,
   zeroes the thrust and simulates in real time until RawCommands resume.
+  ``--max-speed FACTOR`` holds each ODOMETRY until the run is no faster than
+  FACTOR times real time (a ceiling: after a pause it never runs fast to catch
+  up), so a ground station whose telemetry comes on the wall clock keeps up.
 
 ESC timing (Status, NodeStatus, command timeout) runs on simulation time.
 Exit status: 0 after --duration or on SIGINT/SIGTERM, 2 for a bad setting or
@@ -175,6 +178,7 @@ class PlantRunner:
         lockstep: bool,
         reset_counter: int,
         duration_s: float | None,
+        max_speed: float | None = None,
     ) -> None:
         self.plant = plant
         self.esc = esc
@@ -188,6 +192,7 @@ class PlantRunner:
         self.lockstep = lockstep
         self.reset_counter = reset_counter
         self.duration_s = duration_s
+        self.max_speed = max_speed
         self.encoder = OdometryEncoder()
         self.stop_requested = False
         self.stalled = False
@@ -286,6 +291,7 @@ class PlantRunner:
         self._send_odometry()
         gate.odometry_sent(time.monotonic())
         first = True
+        pacer = None
         waiting_reported = False
         resend_at = time.monotonic() + FIRST_ANSWER_RESEND_S
         while not self._done():
@@ -311,13 +317,33 @@ class PlantRunner:
             if first:
                 self._hear_out()
                 first = False
+                pacer = self._pacer()
             self._apply_commands(zero=False)
             for _ in range(self.n):
                 plant.step()
             if not self._done():
+                if pacer is not None:
+                    self._pace(pacer)
                 self._send_odometry()
                 gate.odometry_sent(time.monotonic())
             self._period_end()
+
+    def _pacer(self) -> RealTimeClock | None:
+        """With max_speed, a clock whose ticks are one sim-link period / max_speed of wall time apart."""
+        if self.max_speed is None:
+            return None
+        # a ceiling, not a schedule: a tick later than one period re-anchors, so a pause is never caught up in a burst
+        period = self.n * self.plant.h / self.max_speed
+        pacer = RealTimeClock(period, max_lag_s=period)
+        pacer.start()
+        return pacer
+
+    def _pace(self, pacer: RealTimeClock) -> None:
+        """Hold the next ODOMETRY until the speed limit allows it, serving the bus meanwhile."""
+        while not self.stop_requested and (left := pacer.remaining()) > 0.0:
+            self.tap.wait(left)
+            self.esc.poll(self.plant.time_s)
+        pacer.advance()
 
     def _hear_out(self) -> None:
         """Process the bus for RESYNC_QUIET_S wall seconds with simulation time held.
@@ -395,6 +421,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sim-bind", metavar="HOST:PORT",
                    help="local address of the sim-link socket (default: any free port)")
     p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime", help="time base (default realtime)")
+    p.add_argument("--max-speed", type=_positive, metavar="FACTOR",
+                   help="lockstep: run at most FACTOR times real time (default: as fast as the autopilot answers)")
     p.add_argument("--seed", type=int, default=0, help="seed of model error, state noise and CAN loss (default 0)")
     p.add_argument("--model-error", type=_fraction, default=0.0, metavar="FRACTION",
                    help="scale plant parameters by seeded random factors within +-FRACTION (e.g. 0.3)")
@@ -503,6 +531,8 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         raise ConfigError(
             f"--physics-rate {args.physics_rate:g} must be a whole multiple of --odometry-rate {args.odometry_rate:g}"
         )
+    if args.max_speed is not None and args.clock != "lockstep":
+        raise ConfigError("--max-speed applies to --clock lockstep only (real time runs at 1x)")
     if args.reset_counter is not None and not 0 <= args.reset_counter <= 255:
         raise ConfigError(f"--reset-counter must be 0..255, got {args.reset_counter}")
     target = _local_target(args.sim_target, args.sim_port)
@@ -566,7 +596,7 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         runner = PlantRunner(
             plant=plant, esc=esc, readings=readings, tap=tap, gate=gate, sender=sender, noise=noise, truth=truth,
             steps_per_period=n, lockstep=args.clock == "lockstep", reset_counter=reset_counter,
-            duration_s=args.duration,
+            duration_s=args.duration, max_speed=args.max_speed,
         )
 
         def stop(signum, frame):

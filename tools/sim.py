@@ -22,8 +22,10 @@ the per-cycle metrics of this run (from the controller log) next to the
 offline study (uuv_autopilot.paper.run with the same settings and thrusters)
 and a figure of both. Scenarios pace their targets on the vehicle's telemetry
 time; in lockstep that is simulation time but the telemetry streams are paced
-by the wall clock, so a lockstep run faster than real time skips target
-ticks: run scenarios with the default ``--clock realtime``.
+by the wall clock, so a lockstep run faster than real time would skip target
+ticks: with ``--scenario`` a lockstep run is held to real time (``--speed 1``,
+the plant's ``--max-speed``), which keeps lockstep's exact pairing of state
+and command through the machine's pauses.
 
 Exit status: 0 after a clean stop (Ctrl-C, --duration, scenario done), 1 when
 a process died or the stack never became healthy or a scenario failed, 2 for
@@ -92,6 +94,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="udp_multicast UDP port (default: a free one, so stacks never share a bus)")
     p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime",
                    help="realtime, or lockstep (as fast as the processes go, repeatable); default realtime")
+    p.add_argument("--speed", type=float, metavar="FACTOR",
+                   help="lockstep: run at most FACTOR times real time (default: as fast as it goes; "
+                   "1 with --scenario, so its ground station sees every tick)")
     p.add_argument("--rate", type=float, default=100.0, metavar="HZ",
                    help="control rate = sim-link rate (default 100)")
     p.add_argument("--physics-rate", type=float, metavar="HZ",
@@ -161,6 +166,11 @@ def config_from_args(args: argparse.Namespace) -> StackConfig:
     duration = None if args.scenario else args.duration
     bus = BusChoice.parse(args.bus, port=args.can_port)
     check_bus(bus)
+    speed = args.speed
+    if speed is not None and args.clock != "lockstep":
+        raise ConfigError("--speed applies to --clock lockstep only (real time runs at 1x)")
+    if speed is None and args.scenario and args.clock == "lockstep":
+        speed = 1.0
     return StackConfig(
         log_dir=Path(args.log_dir) if args.log_dir else default_log_dir(),
         vehicle=vehicle,
@@ -173,6 +183,7 @@ def config_from_args(args: argparse.Namespace) -> StackConfig:
         params_path=Path(args.params) if args.params else None,
         seed=args.seed,
         duration_s=duration,
+        max_speed=speed,
         plant_args=tuple(plant_fault_args(args)),
         autopilot_args=tuple(args.autopilot_arg),
         record_can=args.record_can,
@@ -405,10 +416,10 @@ def run(args: argparse.Namespace) -> int:
         scenario_port = free_udp_port()
         config = replace(config, gcs_links=config.gcs_links + (f"udpout:127.0.0.1:{scenario_port}",),
                          params=PAPER_PARAMS if scenario.name == "paper" else ())
-        if config.clock == "lockstep":
-            print("uuv-sim: warning: in lockstep the vehicle runs faster than real time while the autopilot paces its "
-                  "telemetry on the wall clock, so the scenario's ground station skips target ticks; use --clock "
-                  "realtime for a faithful run", file=sys.stderr)
+        if config.max_speed is not None and config.max_speed > 1.0:
+            print(f"uuv-sim: warning: at {config.max_speed:g}x real time the scenario's ground station sees the "
+                  "autopilot's telemetry (paced on the wall clock) only every few ticks and skips target ticks; "
+                  "--speed 1 (the default with --scenario) sends every one", file=sys.stderr)
 
     stop = threading.Event()
 
@@ -445,8 +456,11 @@ def run(args: argparse.Namespace) -> int:
             worker.start()
             print(f"uuv-sim: flying scenario {scenario.name} ({scenario.duration_s:g} s)", flush=True)
         next_status = time.monotonic()
+        tail_end = None
         while not stop.is_set():
             stack.poll_monitor(0.05)
+            if tail_end is not None and time.monotonic() >= tail_end:
+                break
             dead = stack.check()
             if dead is not None:
                 if dead.name == "uuv-plant" and dead.returncode == 0 and config.duration_s is not None:
@@ -459,9 +473,10 @@ def run(args: argparse.Namespace) -> int:
             if worker is not None:
                 for line in worker.take_lines():
                     print(f"scenario: {line}", flush=True)
-                if not worker.is_alive():
+                if not worker.is_alive() and finished is None:
+                    # two stream periods more, so the controller log covers the last target's link and hold delay
                     finished = worker
-                    break
+                    tail_end = time.monotonic() + 2.0 / scenario.rate_hz
             now = time.monotonic()
             if now >= next_status:
                 print(stack.status().line(), flush=True)

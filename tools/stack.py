@@ -150,6 +150,7 @@ class StackConfig:
     params_path: Optional[Path] = None
     seed: int = 0
     duration_s: Optional[float] = None
+    max_speed: Optional[float] = None  # lockstep: at most this many times real time (None: as fast as it goes)
     plant_args: tuple[str, ...] = ()
     autopilot_args: tuple[str, ...] = ()
     record_can: bool = False
@@ -163,6 +164,11 @@ class StackConfig:
             raise ConfigError(f"clock must be lockstep or realtime, got {self.clock!r}")
         if not (self.rate_hz > 0.0 and math.isfinite(self.rate_hz)):
             raise ConfigError(f"control rate must be a finite number of Hz > 0, got {self.rate_hz!r}")
+        if self.max_speed is not None:
+            if self.clock != "lockstep":
+                raise ConfigError("a speed limit applies to the lockstep clock only (real time runs at 1x)")
+            if not (self.max_speed > 0.0 and math.isfinite(self.max_speed)):
+                raise ConfigError(f"speed limit must be a finite factor > 0, got {self.max_speed!r}")
 
     def physics_rate(self) -> float:
         """The plant's physics rate: given, or the smallest whole multiple of the control rate >= 400 Hz."""
@@ -380,6 +386,8 @@ class Stack:
         ]
         if c.duration_s is not None:
             args += ["--duration", f"{c.duration_s:g}"]
+        if c.max_speed is not None:
+            args += ["--max-speed", repr(c.max_speed)]
         return args + list(c.plant_args) + list(extra)
 
     def autopilot_argv(self) -> list[str]:

@@ -69,6 +69,15 @@ def test_a_duplicate_first_answer_does_not_shift_the_lockstep_pairing(tmp_path):
         assert np.array_equal(getattr(double, field), getattr(single, field)), field
 
 
+def test_a_speed_limit_slows_lockstep_down_and_changes_nothing_in_the_run(tmp_path):
+    t0 = time.monotonic()
+    paced = run_lockstep(tmp_path, "paced", "--initial-depth", "1.0", "--max-speed", "2", duration_s=4.0)
+    wall_s = time.monotonic() - t0
+    free = run_lockstep(tmp_path, "free", "--initial-depth", "1.0", duration_s=4.0)
+    assert paced == free
+    assert wall_s >= 0.95 * 4.0 / 2  # 4 s simulated at no more than 2x real time (unpaced: well under 1 s)
+
+
 def test_silent_autopilot_in_lockstep_is_reported_and_thrust_goes_to_zero_until_it_resumes(tmp_path):
     sim, can = free_udp_port(), can_port()
     path = tmp_path / "stall.csv"
@@ -198,6 +207,7 @@ def test_sim_link_port_in_use_gives_one_clear_error_line_and_a_nonzero_exit():
         (("--fail-thruster", "9@1"), "thrusters 0..7"),
         (("--sim-target", "192.0.2.1:14560"), "not an address of this host"),
         (("--state-noise", "0.1", "0.2"), "1 or 4 values"),
+        (("--max-speed", "2"), "applies to --clock lockstep only"),
     ],
 )
 def test_bad_settings_give_one_clear_error_line(args, message):

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import time
 
 import numpy as np
@@ -327,9 +328,10 @@ def test_uuv_sim_paper_scenario_reports_stack_and_offline_cycles_with_a_figure(t
 
     from tools.stack import free_udp_port
 
-    # real time (the scenario streams on the vehicle's clock), one 20 s cycle of the section-4 study
+    # lockstep held to real time (the default with a scenario, whose ground station streams on the vehicle's
+    # clock): one 20 s cycle of the section-4 study, every target tick sent, whatever the machine's pauses
     sim = SimProcess(tmp_path, "--scenario", "paper", "--duration", "20", "--gcs-port", str(free_udp_port()),
-                     "--bus", "udp_multicast")
+                     "--bus", "udp_multicast", "--clock", "lockstep")
     pids = {}
     try:
         sim.read_until(lambda ln: ln.startswith("uuv-sim: starting"), 30.0)
@@ -343,6 +345,8 @@ def test_uuv_sim_paper_scenario_reports_stack_and_offline_cycles_with_a_figure(t
                 os.kill(pid, 9)
     assert code == 0, (out[-3000:], err[-3000:])
     assert "paper study, stack vs offline" in out
+    sent = re.search(r"paper: completed: (\d+) targets sent, (\d+) ticks skipped", out)
+    assert sent is not None and int(sent.group(1)) >= 190 and int(sent.group(2)) <= 2, out[-3000:]
     doc = json.loads((sim.log_dir / "paper_metrics.json").read_text())
     stack, offline = doc["cycles"]["stack"], doc["cycles"]["offline"]
     assert len(stack) == len(offline) == 1

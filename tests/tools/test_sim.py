@@ -99,6 +99,28 @@ def test_uuv_sim_defaults_work_on_a_fresh_machine(tmp_path, monkeypatch):
     assert paper.vehicle == "paper" and paper.duration_s is None  # the scenario's duration, not the plant's
 
 
+def test_a_lockstep_scenario_is_held_to_real_time_unless_a_speed_is_given(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    parse = build_parser().parse_args
+    assert config_from_args(parse(["--clock", "lockstep"])).max_speed is None
+    assert config_from_args(parse(["--clock", "lockstep", "--scenario", "steps"])).max_speed == 1.0
+    assert config_from_args(parse(["--clock", "lockstep", "--scenario", "steps", "--speed", "4"])).max_speed == 4.0
+    assert config_from_args(parse(["--scenario", "steps"])).max_speed is None  # real time
+    with pytest.raises(ConfigError, match="--speed applies to --clock lockstep only"):
+        config_from_args(parse(["--speed", "2"]))
+    stack = Stack(StackConfig(log_dir=tmp_path, clock="lockstep", bus=BusChoice.parse("udp_multicast"), max_speed=2.5))
+    plant = stack.plant_argv(1)
+    assert plant[plant.index("--max-speed") + 1] == "2.5"
+
+
+@pytest.mark.parametrize("clock, speed, says", [("realtime", 2.0, "lockstep clock only"),
+                                                ("lockstep", 0.0, "finite factor > 0"),
+                                                ("lockstep", math.inf, "finite factor > 0")])
+def test_stack_config_refuses_a_speed_limit_it_cannot_keep(tmp_path, clock, speed, says):
+    with pytest.raises(ConfigError, match=says):
+        StackConfig(log_dir=tmp_path, clock=clock, max_speed=speed)
+
+
 def test_a_missing_socketcan_interface_is_named_before_anything_starts(monkeypatch):
     import tools.sim as sim
 
