@@ -230,16 +230,19 @@ class FrameDropFilter:
 
 
 def _wrench_function(b_rows: Sequence[Sequence[float]]):
-    """tau = B f as one flat expression over B's non-zero entries.
+    """tau = B f over B's non-zero entries only (a thruster layout's B is half zeros); it runs every physics step."""
+    rows = tuple(tuple((j, float(c)) for j, c in enumerate(row) if c != 0.0) for row in b_rows)
 
-    It runs every physics step; a generated expression with the coefficients as
-    constants costs about a third of a loop over rows and columns.
-    """
-    terms = []
-    for row in b_rows:
-        products = [f"{float(c)!r} * f[{j}]" for j, c in enumerate(row) if c != 0.0]
-        terms.append(" + ".join(products) if products else "0.0")
-    return eval(compile(f"lambda f: [{', '.join(terms)}]", "<effectiveness B f>", "eval"), {})
+    def wrench(f: Sequence[float]) -> list[float]:
+        out = []
+        for row in rows:
+            acc = 0.0
+            for j, c in row:
+                acc += c * f[j]
+            out.append(acc)
+        return out
+
+    return wrench
 
 
 class Plant:
