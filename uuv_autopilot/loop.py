@@ -191,14 +191,11 @@ class TaskStats:
 def controller_settings(p: ParamSnapshot, model: Model, dt_s: float) -> ControllerSettings:
     """ControllerSettings from the UUV_ and WPNAV_ parameters; ValueError says which one is wrong."""
     kind = int(p.get("UUV_W"))
-    exponent = float(p.get("UUV_P"))
-    if exponent != round(exponent):
-        raise ValueError(f"UUV_P {exponent:g} must be a whole number")
     gains = TrackingGains(
         lambda_=float(p.get("UUV_LAMBDA")),
         c=float(p.get("UUV_C")),
         k_d=tuple(float(p.get(f"UUV_KD_{a}")) for a in "XYZKMN"),
-        w=WShape(_W_KINDS[kind], int(exponent)),
+        w=WShape(_W_KINDS[kind], int(p.get("UUV_P"))),
     )
     horizontal = float(p.get("WPNAV_SPEED")) / 100.0
     vertical = min(float(p.get("WPNAV_SPEED_UP")), float(p.get("WPNAV_SPEED_DN"))) / 100.0

@@ -167,7 +167,7 @@ _UUV_DEFS = (
     _f("UUV_C", 1.0, 0.01, 20.0, "1/s", "Attitude error gain c (eq. 27-29)"),
     *(_f(f"UUV_KD_{a}", 1.0, 0.0, 10000.0, u, f"Velocity-error gain K_d, {w} (eq. 24, 46)") for a, u, w in _KD_AXES),
     _i("UUV_W", _I8, 0, 0, len(W_KINDS) - 1, "", "Attitude potential W(eta~), Table 1 row: " + W_CHOICES),
-    _f("UUV_P", 1.0, 0.01, 10.0, "", "Exponent p of the W choices that have one"),
+    _i("UUV_P", _I8, 1, 1, 10, "", "Exponent p of the W choices that have one (a whole number, Table 1)"),
     _i("UUV_ADAPT", _I8, 1, 0, 1, "", "Parameter adaptation (eq. 44-46): 0:Off, 1:On"),
     _i("UUV_ADAPT_GROUPS", _I32, (1 << len(ADAPT_GROUPS)) - 1, 0, (1 << len(ADAPT_GROUPS)) - 1, "",
        "Adapted parameter groups bitmask: " + GROUP_CHOICES),

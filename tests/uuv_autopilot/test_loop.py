@@ -377,12 +377,17 @@ def test_param_set_of_gains_rebuilds_the_controller_and_unusable_values_block_ar
     rig.client.send(rig.client.mav.param_set_encode(1, 1, b"UUV_LAMBDA", 2.0, 9))
     rig.tick()
     assert rig.ap.controller.settings.gains.lambda_ == pytest.approx(2.0)
-    rig.client.send(rig.client.mav.param_set_encode(1, 1, b"UUV_P", 1.5, 9))
+    rig.client.send(rig.client.mav.param_set_encode(1, 1, b"UUV_ADAPT_GROUPS", 0, 6))
     rig.tick()
     assert rig.ap.params_problem is not None
     assert rig.command(400, 1) == Result.FAILED
-    assert any(t.startswith("PreArm: UUV_P 1.5") for t in rig.texts())
-    rig.client.send(rig.client.mav.param_set_encode(1, 1, b"UUV_P", 2.0, 9))
+    assert any(t.startswith("PreArm: UUV_ADAPT is 1 but UUV_ADAPT_GROUPS") for t in rig.texts())
+    rig.client.send(rig.client.mav.param_set_encode(1, 1, b"UUV_ADAPT_GROUPS", 15, 6))
+    rig.client.send(rig.client.mav.param_set_encode(1, 1, b"UUV_P", 1.5, 2))  # not a whole number: refused
+    rig.tick()
+    assert rig.ap.params_problem is None and rig.ap.controller.settings.gains.w.p == 1
+    assert any("UUV_P is INT8: give an integer" in t for t in rig.texts())
+    rig.client.send(rig.client.mav.param_set_encode(1, 1, b"UUV_P", 2.0, 2))
     rig.tick()
     assert rig.ap.params_problem is None and rig.ap.controller.settings.gains.w.p == 2
 
