@@ -666,6 +666,12 @@ def summary(result: RunResult) -> str:
              f"attitude error RMS {result.rms_attitude_error_deg:.2f} deg, max {result.max_attitude_error_deg:.2f} deg"]
     if result.reason:
         lines.append(f"  stopped early: {result.reason}")
+    ticks = result.ticks_sent + result.ticks_skipped
+    speed = result.vehicle_duration_s / max(result.wall_duration_s, 1e-9)
+    if ticks and result.ticks_skipped > 0.05 * ticks and speed > 1.5:
+        lines.append(f"  {100.0 * result.ticks_skipped / ticks:.0f} % of the target ticks were skipped: the vehicle ran "
+                     f"{speed:.1f}x real time and its telemetry comes on the wall clock; hold a lockstep stack to real "
+                     "time (uuv-sim --speed 1, uuv-plant --max-speed 1) to send every one")
     if result.csv_path:
         lines.append(f"  log: {result.csv_path} (figures and per-cycle metrics: uuv-plot {result.csv_path})")
     return "\n".join(lines)

@@ -277,6 +277,17 @@ def test_runner_stops_when_the_vehicle_disarms_mid_run_and_says_why(tmp_path):
     assert "stopped early: the vehicle left the run" in scenarios.summary(result)
 
 
+@pytest.mark.parametrize("skipped, vehicle_s, wall_s, hint", [
+    (150, 20.0, 1.0, True),  # 20x real time, most ticks skipped
+    (150, 20.0, 19.0, False),  # skipped at 1x: not the speed (a busy machine)
+    (3, 20.0, 1.0, False),  # a few ticks only
+])
+def test_the_summary_hints_at_the_speed_limit_when_a_fast_vehicle_made_ticks_skip(skipped, vehicle_s, wall_s, hint):
+    result = scenarios.RunResult("steps", True, 201 - skipped, skipped, vehicle_s, wall_s, 0.1, 0.2, 1.0, 2.0,
+                                 StartPose((0.0, 0.0, 3.0), 0.0), None)
+    assert ("uuv-sim --speed 1" in scenarios.summary(result)) == hint
+
+
 def test_runner_refuses_when_disarmed_and_told_not_to_arm():
     port = free_port()
     with FakeVehicle(port), GroundStation(f"udpin:127.0.0.1:{port}") as gcs:
