@@ -169,6 +169,8 @@ def config_from_args(args: argparse.Namespace) -> StackConfig:
     speed = args.speed
     if speed is not None and args.clock != "lockstep":
         raise ConfigError("--speed applies to --clock lockstep only (real time runs at 1x)")
+    if speed is not None and not (speed > 0.0 and math.isfinite(speed)):
+        raise ConfigError(f"--speed {speed:g}: expected a finite factor > 0, e.g. 1 for real time")
     if speed is None and args.scenario and args.clock == "lockstep":
         speed = 1.0
     return StackConfig(

@@ -108,6 +108,8 @@ def test_a_lockstep_scenario_is_held_to_real_time_unless_a_speed_is_given(tmp_pa
     assert config_from_args(parse(["--scenario", "steps"])).max_speed is None  # real time
     with pytest.raises(ConfigError, match="--speed applies to --clock lockstep only"):
         config_from_args(parse(["--speed", "2"]))
+    with pytest.raises(ConfigError, match="--speed -1: expected a finite factor > 0"):
+        config_from_args(parse(["--speed", "-1", "--clock", "lockstep"]))
     stack = Stack(StackConfig(log_dir=tmp_path, clock="lockstep", bus=BusChoice.parse("udp_multicast"), max_speed=2.5))
     plant = stack.plant_argv(1)
     assert plant[plant.index("--max-speed") + 1] == "2.5"
