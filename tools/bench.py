@@ -428,7 +428,8 @@ def latency_figures(*, samples: int = 50) -> list[Figure]:
     lat_ms: list[float] = []
     clean_ms: list[float] = []
     unsteady = 0
-    with StallProbe(threshold_s=0.002) as probe, _StackSession(clock="realtime", rate_hz=100.0, vehicle="paper", listen=True) as session:
+    session = _StackSession(clock="realtime", rate_hz=100.0, vehicle="paper", listen=True)
+    with StallProbe(threshold_s=0.002) as probe, session:
         session.serve(6.0 if QUICK else 12.0)
         windows = []
         for k in range(n + 1):

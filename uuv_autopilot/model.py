@@ -181,7 +181,7 @@ class Model:
         d = self.damping_times(nu, nu)
         g = self.restoring(q)
         rhs = tuple(tau[i] - c[i] - d[i] - g[i] for i in range(6))
-        return mat6_vec(self.M_inv, rhs)
+        return self.inverse_mass_times(rhs)
 
     def kinetic_energy(self, nu: Vec) -> float:
         """1/2 nu^T M nu."""
