@@ -857,9 +857,10 @@ class Autopilot:
         alive = self._esc_alive(now)
         d = self.decision
         out = self.output
-        throttle = 0
-        if out is not None and self.max_wrench[0] > 0:
-            throttle = int(100.0 * out.tau_achieved[0] / self.max_wrench[0])
+        throttle = 50
+        if out is not None and self.max_wrench[2] > 0:
+            # heave force is + down (NED); the throttle goes up from 50 for thrust upwards
+            throttle = round(50.0 - 50.0 * out.tau_achieved[2] / self.max_wrench[2])
         return tm.StatusSnapshot(
             armed=self.armed,
             mode=self.mode.number,

@@ -84,7 +84,7 @@ class StatusSnapshot:
     pilot_input_expected: bool = False
     pilot_input_healthy: bool = True
     load_permille: int = 0
-    throttle_pct: int = 0
+    throttle_pct: int = 50  # VFR_HUD: vertical thrust as ArduSub's bidirectional throttle, 50 neutral, > 50 up
     comm_errors: int = 0
 
 
@@ -209,7 +209,8 @@ def encode_vfr_hud(mav: Any, v: VehicleSnapshot, status: StatusSnapshot, origin:
     vn, ve, vd = _ned_velocity(v)
     speed = math.hypot(vn, ve)
     alt = (origin.alt_m if origin is not None else 0.0) - v.position_ned_m[2]
-    return mav.vfr_hud_encode(speed, speed, _heading_cdeg(v.q) // 100, _clamp_int(status.throttle_pct, -100, 100), alt, -vd)
+    # throttle is uint16 0..100 on the wire
+    return mav.vfr_hud_encode(speed, speed, _heading_cdeg(v.q) // 100, _clamp_int(status.throttle_pct, 0, 100), alt, -vd)
 
 
 def thrust_to_pwm_us(u: float) -> int:

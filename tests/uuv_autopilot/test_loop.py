@@ -227,6 +227,20 @@ def test_plant_restart_disarms_and_recovers_without_restarting(rig):
     assert rig.command(400, 1) == Result.ACCEPTED
 
 
+def test_vfr_hud_throttle_is_the_vertical_thrust_with_50_neutral_and_upward_above(rig):
+    assert rig.ap.status().throttle_pct == 50  # not controlling
+    arm_guided(rig)
+    target(rig, 0.0, 0.0, 0.0)  # 2 m up from the rig's depth: thrust upwards
+    rig.tick(30)
+    assert rig.ap.output.tau_achieved[2] < 0.0 and rig.ap.status().throttle_pct > 50
+    target(rig, 0.0, 0.0, 4.0)
+    rig.tick(300)
+    assert rig.ap.output.tau_achieved[2] > 0.0 and 0 <= rig.ap.status().throttle_pct < 50
+    vfr = rig.client.of_type("VFR_HUD")
+    assert vfr and all(0 <= m.throttle <= 100 for m in vfr)
+    assert rig.ap.errors == 0
+
+
 def test_repeated_odometry_is_answered_without_a_control_step(rig):
     arm_guided(rig)
     target(rig, 2.0, 0.0, 2.0)

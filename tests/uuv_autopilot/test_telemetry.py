@@ -1,5 +1,6 @@
 """Telemetry encoders (decoded back by pymavlink) and the stream scheduler."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -111,6 +112,12 @@ def test_vfr_hud_speed_heading_alt_climb():
     assert m.groundspeed == pytest.approx(math.hypot(v_ned[0], v_ned[1]), abs=1e-6)
     assert (m.heading, m.throttle, m.alt) == (143, 40, pytest.approx(5.0))
     assert m.climb == pytest.approx(-v_ned[2], abs=1e-6)
+
+
+@pytest.mark.parametrize("throttle, wire_value", [(-40, 0), (0, 0), (50, 50), (100, 100), (250, 100)])
+def test_vfr_hud_throttle_stays_in_its_unsigned_0_to_100_field(throttle, wire_value):
+    m = wire(encode_vfr_hud(TX, VEHICLE, dataclasses.replace(STATUS, throttle_pct=throttle), ORIGIN))
+    assert m.throttle == wire_value
 
 
 @pytest.mark.parametrize("u, us", [(0.0, 1500), (1.0, 1900), (-1.0, 1100), (0.5, 1700), (3.0, 1900), (math.nan, 1500)])
