@@ -55,6 +55,7 @@ from uuv_autopilot.errors import ConfigError, UuvError
 
 SCENARIO_NAMES = ("paper", "steps", "roll180", "lawnmower")
 STATUS_PERIOD_S = 1.0
+TAIL_STREAM_PERIODS = 3.0  # a scenario's stack runs on this long (vehicle time) after its last target
 HEALTH_TIMEOUT_S = 60.0
 # The paper scenario's settings that differ from the autopilot's defaults (uuv_autopilot.params), written into
 # the parameter file before the autopilot starts (into --params FILE too, when given):
@@ -400,6 +401,9 @@ class _ScenarioThread(threading.Thread):
                 gcs.wait_heartbeat(10.0)
                 self.result = scenarios.run(gcs, self.scenario, depth_m=self.depth_m, csv_path=str(self.csv_path),
                                             progress=self.say)
+                # the tail on the vehicle's clock (a VM stall must not eat it): the controller log then covers
+                # the last target's link and sample-and-hold delay
+                gcs.wait_vehicle_time(gcs.vehicle_time_s + TAIL_STREAM_PERIODS / self.scenario.rate_hz)
         except BaseException as ex:  # reported by the main thread
             self.error = ex
 
@@ -458,11 +462,8 @@ def run(args: argparse.Namespace) -> int:
             worker.start()
             print(f"uuv-sim: flying scenario {scenario.name} ({scenario.duration_s:g} s)", flush=True)
         next_status = time.monotonic()
-        tail_end = None
         while not stop.is_set():
             stack.poll_monitor(0.05)
-            if tail_end is not None and time.monotonic() >= tail_end:
-                break
             dead = stack.check()
             if dead is not None:
                 if dead.name == "uuv-plant" and dead.returncode == 0 and config.duration_s is not None:
@@ -475,10 +476,9 @@ def run(args: argparse.Namespace) -> int:
             if worker is not None:
                 for line in worker.take_lines():
                     print(f"scenario: {line}", flush=True)
-                if not worker.is_alive() and finished is None:
-                    # two stream periods more, so the controller log covers the last target's link and hold delay
+                if not worker.is_alive():
                     finished = worker
-                    tail_end = time.monotonic() + 2.0 / scenario.rate_hz
+                    break
             now = time.monotonic()
             if now >= next_status:
                 print(stack.status().line(), flush=True)
