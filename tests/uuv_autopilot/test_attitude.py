@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import assume, given, settings, strategies as st
 from scipy.spatial.transform import Rotation
 
 from uuv_autopilot import attitude as att
@@ -143,9 +143,9 @@ def test_from_euler_matches_scipy_intrinsic_zyx(roll, pitch, yaw):
 
 @given(unit_quaternions())
 def test_to_euler_matches_scipy_away_from_gimbal_lock(q):
+    # R[2, 0] = -sin(pitch): decide before scipy, which warns at gimbal lock
+    assume(abs(scipy_rot(q).as_matrix()[2, 0]) < math.cos(1e-3))
     yaw, pitch, roll = scipy_rot(q).as_euler("ZYX")
-    if abs(abs(pitch) - math.pi / 2) < 1e-3:
-        return
     got = att.to_euler(q)
     wrapped = np.angle(np.exp(1j * (np.array(got) - (roll, pitch, yaw))))
     np.testing.assert_allclose(wrapped, 0.0, atol=1e-9)
