@@ -474,9 +474,10 @@ def run(args: argparse.Namespace) -> int:
                     status = 1
                 break
             if worker is not None:
+                alive = worker.is_alive()  # before taking its lines, so a finished worker's last line is printed
                 for line in worker.take_lines():
                     print(f"scenario: {line}", flush=True)
-                if not worker.is_alive():
+                if not alive:
                     finished = worker
                     break
             now = time.monotonic()
