@@ -10,8 +10,9 @@ this VM (10-200 ms several times every 10 s).
 Bounds and why:
 
 - plant killed: state stale after UUV_SIM_TIMEOUT (0.5 s) and then disarmed,
-  every ESC lost after UUV_ESC_TIMEOUT (1 s) plus one Status period (50 ms);
-  the requirement is "within 1 s", checked with a 0.3 s margin for pauses.
+  every ESC lost after UUV_ESC_TIMEOUT (0.5 s) plus one Status period (50 ms),
+  each checked with a 0.3 s margin for pauses, which keeps all of them inside
+  the requirement's 1 s.
 - autopilot killed: every ESC command zero within the plant's ESC command
   timeout (0.5 s, simulation time) plus one sim-link period after the last
   RawCommand; then, with thrust gone and g(q) = 0 (paper vehicle: CB = CG,
@@ -59,6 +60,7 @@ from stack_harness import (
 )
 from uuv_autopilot.controller_log import read_log
 from uuv_autopilot.model import Model
+from uuv_autopilot.params import PARAM_DEFS
 from uuv_autopilot.vehicle import load_vehicle
 
 pytestmark = pytest.mark.slow
@@ -66,6 +68,7 @@ pytestmark = pytest.mark.slow
 PAUSE_MARGIN_S = 0.3
 ESC_STATUS_PERIOD_S = 0.05
 PLANT_ESC_TIMEOUT_S = 0.5
+DEFAULTS = {d.name: d.default for d in PARAM_DEFS}
 REST_SPEED = 0.02
 
 
@@ -112,10 +115,13 @@ def test_plant_killed_the_autopilot_reports_stale_state_every_esc_lost_and_disar
     disarmed = delays.get("Disarmed by failsafe")
     lost = [delays.get(f"Failsafe: ESC {e} lost, thruster marked failed") for e in range(escs)]
     assert autopilot_alive, delays
-    assert stale is not None and stale <= 1.0 + PAUSE_MARGIN_S, delays
-    assert disarmed is not None and disarmed <= 1.0 + PAUSE_MARGIN_S, delays
+    stale_bound = DEFAULTS["UUV_SIM_TIMEOUT"] + PAUSE_MARGIN_S
+    lost_bound = DEFAULTS["UUV_ESC_TIMEOUT"] + ESC_STATUS_PERIOD_S + PAUSE_MARGIN_S
+    assert max(stale_bound, lost_bound) <= 1.0, "the bounds must lie within the requirement's 1 s"
+    assert stale is not None and stale <= stale_bound, delays
+    assert disarmed is not None and disarmed <= stale_bound, delays
     assert all(d is not None for d in lost), delays
-    assert max(lost) <= 1.0 + ESC_STATUS_PERIOD_S + PAUSE_MARGIN_S, delays
+    assert max(lost) <= lost_bound, delays
     assert not tel.heartbeat.armed
     assert tel.sensors_health is not None and not tel.sensors_health & (Sensor.AHRS | Sensor.MOTOR_OUTPUTS)
 
