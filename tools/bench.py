@@ -513,6 +513,19 @@ def machine() -> str:
     return f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, {platform.platform()}"
 
 
+def reference_ms(additions: int = 1_000_000, repeats: int = 7) -> float:
+    """Median time of a plain Python loop of integer additions: this shared VM's speed varies by 2x within
+    minutes, so the table carries it at its start and end to set the other figures against."""
+    samples = []
+    for _ in range(3 if QUICK else repeats):
+        t0 = time.perf_counter()
+        total = 0
+        for i in range(additions):
+            total += i
+        samples.append((time.perf_counter() - t0) * 1e3)
+    return statistics.median(samples)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="uuv-bench", description=__doc__.split("\n\n")[0])
     p.add_argument("--only", action="append", choices=sorted(SECTIONS), help="run only this section (repeatable)")
@@ -523,12 +536,17 @@ def main(argv: list[str] | None = None) -> int:
     QUICK = args.quick
     figures: list[Figure] = []
     print(f"machine: {machine()}")
+    reference = {"start": reference_ms()}
+    print(f"reference: 1M Python integer additions take {reference['start']:.1f} ms (median) at the start")
     print(f"{'section':8s}  {'figure':72s}  {'median':>10s}  unit         target")
     for name in args.only or SECTIONS:
         for f in SECTIONS[name]():
             figures.append(f)
             print(f"{f.section:8s}  {f.name:72s}  {f.value:10.2f}  {f.unit:12s} {f.target}", flush=True)
+    reference["end"] = reference_ms()
+    print(f"reference: 1M Python integer additions take {reference['end']:.1f} ms (median) at the end")
     if args.json_path:
         with open(args.json_path, "w", encoding="utf-8") as fh:
-            json.dump({"machine": machine(), "figures": [asdict(f) for f in figures]}, fh, indent=2)
+            json.dump({"machine": machine(), "reference_ms": reference, "figures": [asdict(f) for f in figures]},
+                      fh, indent=2)
     return 0

@@ -16,6 +16,8 @@ def test_every_section_prints_its_figures_and_writes_them_as_json(tmp_path, caps
     # (a rate held in real time, or a period error, may be 0 in --quick mode on a loaded machine)
     assert all(math.isfinite(f["value"]) and f["value"] >= 0 for f in doc["figures"])
     assert all(f["value"] > 0 for f in doc["figures"] if f["unit"] == "us")
+    assert set(doc["reference_ms"]) == {"start", "end"} and all(v > 0 for v in doc["reference_ms"].values())
     printed = capsys.readouterr().out
+    assert printed.count("reference: 1M Python integer additions take") == 2
     for f in doc["figures"]:
         assert f["name"] in printed
