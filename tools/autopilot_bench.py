@@ -8,11 +8,15 @@ MAVLink input and (at their own rates) the telemetry streams. The links are
 real: a UDP sim-link socket, a python-can ``virtual`` bus with eight ESC
 nodes answering on it, a GCS link on loopback. Only the time of
 :meth:`Autopilot.iterate` is measured; the scripted plant's side (sending
-ODOMETRY, publishing ESC Status) is not.
+ODOMETRY, publishing ESC Status) is not. The scripted vehicle sways 5 cm
+about its GUIDED target and does not answer the thrust, so the errors stay
+zero-mean: adaptation cannot wind up into saturation, which would time the
+allocator's saturated path instead of the loop (refused if it happens).
 """
 
 from __future__ import annotations
 
+import math
 import statistics
 import time
 import uuid
@@ -30,6 +34,8 @@ from uuv_autopilot.params import ParamStore
 from uuv_autopilot.sim_link import SimLinkReceiver
 from uuv_autopilot.targets import PositionTarget
 from uuv_autopilot.vehicle import load_vehicle
+
+SWAY_PERIOD_TICKS = 200
 
 
 def loop_iteration_cost(
@@ -54,14 +60,19 @@ def loop_iteration_cost(
     encoder = OdometryEncoder()
     period_us = int(round(1e6 / rate_hz))
     samples: list[float] = []
+    saturated = 0
     try:
         t_usec = 0
         for k in range(iterations + 200):
             now = time.monotonic()
             escs.poll(now)
             escs.publish(now)
-            # a vehicle drifting slowly, so the law has errors to work on
-            state = SimState(t_usec, (0.001 * (k % 100), 0.0, 2.0), (1.0, 0.0, 0.0, 0.0), (0.05, 0.0, 0.0), (0.0, 0.0, 0.01), 1)
+            # a vehicle swaying 5 cm about the target, so the law has errors to work on; zero-mean, so
+            # adaptation does not wind up and the figure stays the unsaturated path however long it runs
+            phase = 2.0 * math.pi * k / SWAY_PERIOD_TICKS
+            sway_ms = 0.05 * 2.0 * math.pi / SWAY_PERIOD_TICKS * rate_hz * math.cos(phase)
+            state = SimState(t_usec, (0.05 * math.sin(phase), 0.0, 2.0), (1.0, 0.0, 0.0, 0.0), (sway_ms, 0.0, 0.0),
+                             (0.0, 0.0, 0.01 * math.cos(phase)), 1)
             sender.send(encoder.encode(state))
             t_usec += period_us
             t0 = time.perf_counter()
@@ -72,11 +83,15 @@ def loop_iteration_cost(
                 ap._set_mode(ap.mode.number.GUIDED)
                 ap._arm()
                 ap._enter_mode_if_needed()
-                ap.mode.set_position_target(PositionTarget(0.0, (1.0, 0.0, 2.0), False, None, None, None, None))
+                ap.mode.set_position_target(PositionTarget(0.0, (0.0, 0.0, 2.0), False, None, None, None, None))
             if k >= 200:
                 samples.append(dt * 1e6)
+                saturated += ap.output is not None and any(ap.output.saturated_axes)
         if not ap.armed or ap.output is None:
             raise RuntimeError("the benchmark loop did not control (not armed or no output)")
+        if saturated:
+            raise RuntimeError(f"the benchmark loop saturated the thrusters in {saturated} of {iterations} "
+                               "iterations: it would time the saturated allocator")
     finally:
         ap.shutdown()
         gcs.close()
