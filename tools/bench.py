@@ -514,8 +514,8 @@ def machine() -> str:
 
 
 def reference_ms(additions: int = 1_000_000, repeats: int = 7) -> float:
-    """Median time of a plain Python loop of integer additions: this shared VM's speed varies by 2x within
-    minutes, so the table carries it at its start and end to set the other figures against."""
+    """Median time of a plain Python loop of integer additions: this shared VM's speed moves by 1.6x within
+    seconds to minutes, so the table carries it at its start and end to set the other figures against."""
     samples = []
     for _ in range(3 if QUICK else repeats):
         t0 = time.perf_counter()
