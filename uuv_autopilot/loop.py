@@ -496,8 +496,10 @@ class Autopilot:
         )
 
     def pose(self) -> Optional[Pose]:
+        # freshness at the start of this pass, so that every task of one pass sees the same answer: judged
+        # at each call, the state could age out between the control task and the log task of one tick
         s = self.state
-        if s is None or not self.state_fresh(self._wall()):
+        if s is None or not self.state_fresh(self._pass_wall_s):
             return None
         return Pose(s.position_ned_m, s.q, s.velocity_body_ms + s.rates_body_rads)
 

@@ -539,3 +539,35 @@ def test_lockstep_telemetry_is_stamped_with_simulation_time_and_paced_by_the_wal
         assert r.ap.vehicle_time_s == pytest.approx(17.03, abs=0.02)
     finally:
         r.close()
+
+
+def test_a_state_aging_out_within_one_pass_leaves_every_task_of_that_pass_agreeing(rig):
+    # a machine stall between the control task and the log task of one tick: the log task must see the
+    # pose the control task used, not a None that fails the task (and disarms for an error)
+    rows = []
+
+    class RowLog:
+        def write(self, **row):
+            rows.append(row)
+
+        def close(self):
+            pass
+
+    rig.ap.controller_log = RowLog()
+    arm_guided(rig)
+    rig.tick(5)
+    update = rig.ap.controller.update
+
+    def stalling(*args, **kwargs):
+        out = update(*args, **kwargs)
+        rig.t[0] += 1.0
+        return out
+
+    rig.ap.controller.update = stalling
+    n = len(rows)
+    rig.tick()
+    assert rig.ap.errors == 0 and not any("failed" in t for t in rig.texts())
+    assert len(rows) == n + 1
+    rig.ap.controller.update = update
+    rig.ap.iterate()  # the next pass judges the state stale and disarms for that
+    assert not rig.ap.armed and any("stale" in t for t in rig.texts())
