@@ -26,8 +26,8 @@ def _expected_row(d) -> tuple[str, ...]:
 
 def test_readme_parameter_table_matches_the_definitions_row_by_row():
     rows = _readme_parameter_rows()
-    stale = {d.name: (rows[d.name], _expected_row(d)) for d in PARAM_DEFS
-             if d.name in rows and rows[d.name] != _expected_row(d)}
+    expected = {d.name: _expected_row(d) for d in PARAM_DEFS if d.name in rows}
+    stale = {name: (rows[name], row) for name, row in expected.items() if rows[name] != row}
     assert not stale, f"README rows (as written, as defined): {stale}"
 
 

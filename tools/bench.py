@@ -526,6 +526,10 @@ def reference_ms(additions: int = 1_000_000, repeats: int = 7) -> float:
     return statistics.median(samples)
 
 
+def _print_reference(reference: dict[str, float], when: str) -> None:
+    print(f"reference: 1M Python integer additions take {reference[when]:.1f} ms (median) at the {when}", flush=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="uuv-bench", description=__doc__.split("\n\n")[0])
     p.add_argument("--only", action="append", choices=sorted(SECTIONS), help="run only this section (repeatable)")
@@ -537,14 +541,14 @@ def main(argv: list[str] | None = None) -> int:
     figures: list[Figure] = []
     print(f"machine: {machine()}")
     reference = {"start": reference_ms()}
-    print(f"reference: 1M Python integer additions take {reference['start']:.1f} ms (median) at the start")
+    _print_reference(reference, "start")
     print(f"{'section':8s}  {'figure':72s}  {'median':>10s}  unit         target")
     for name in args.only or SECTIONS:
         for f in SECTIONS[name]():
             figures.append(f)
             print(f"{f.section:8s}  {f.name:72s}  {f.value:10.2f}  {f.unit:12s} {f.target}", flush=True)
     reference["end"] = reference_ms()
-    print(f"reference: 1M Python integer additions take {reference['end']:.1f} ms (median) at the end")
+    _print_reference(reference, "end")
     if args.json_path:
         with open(args.json_path, "w", encoding="utf-8") as fh:
             json.dump({"machine": machine(), "reference_ms": reference, "figures": [asdict(f) for f in figures]},

@@ -51,6 +51,7 @@ import numpy as np
 import pytest
 
 from protocols.ardusub import Mode, Sensor
+from protocols.dronecan import ESC_STATUS_RATE_HZ
 from stack_harness import (
     REF_ATT_BW_RADS,
     REF_POS_BW_RADS,
@@ -60,15 +61,15 @@ from stack_harness import (
 )
 from uuv_autopilot.controller_log import read_log
 from uuv_autopilot.model import Model
-from uuv_autopilot.params import PARAM_DEFS
+from uuv_autopilot.params import ParamStore
 from uuv_autopilot.vehicle import load_vehicle
 
 pytestmark = pytest.mark.slow
 
 PAUSE_MARGIN_S = 0.3
-ESC_STATUS_PERIOD_S = 0.05
+ESC_STATUS_PERIOD_S = 1.0 / ESC_STATUS_RATE_HZ
 PLANT_ESC_TIMEOUT_S = 0.5
-DEFAULTS = {d.name: d.default for d in PARAM_DEFS}
+DEFAULTS = ParamStore()  # no file: every parameter at its default
 REST_SPEED = 0.02
 
 
@@ -115,8 +116,8 @@ def test_plant_killed_the_autopilot_reports_stale_state_every_esc_lost_and_disar
     disarmed = delays.get("Disarmed by failsafe")
     lost = [delays.get(f"Failsafe: ESC {e} lost, thruster marked failed") for e in range(escs)]
     assert autopilot_alive, delays
-    stale_bound = DEFAULTS["UUV_SIM_TIMEOUT"] + PAUSE_MARGIN_S
-    lost_bound = DEFAULTS["UUV_ESC_TIMEOUT"] + ESC_STATUS_PERIOD_S + PAUSE_MARGIN_S
+    stale_bound = DEFAULTS.get("UUV_SIM_TIMEOUT") + PAUSE_MARGIN_S
+    lost_bound = DEFAULTS.get("UUV_ESC_TIMEOUT") + ESC_STATUS_PERIOD_S + PAUSE_MARGIN_S
     assert max(stale_bound, lost_bound) <= 1.0, "the bounds must lie within the requirement's 1 s"
     assert stale is not None and stale <= stale_bound, delays
     assert disarmed is not None and disarmed <= stale_bound, delays
