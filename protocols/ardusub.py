@@ -417,6 +417,8 @@ class Cmd(enum.IntEnum):
     DO_SET_MODE = 176
     DO_SET_HOME = 179
     DO_REPOSITION = 192
+    DO_SET_MISSION_CURRENT = 224
+    MISSION_START = 300
     COMPONENT_ARM_DISARM = 400
     GET_MESSAGE_INTERVAL = 510
     SET_MESSAGE_INTERVAL = 511
@@ -443,6 +445,8 @@ class MsgId(enum.IntEnum):
     LOCAL_POSITION_NED = 32
     GLOBAL_POSITION_INT = 33
     SERVO_OUTPUT_RAW = 36
+    MISSION_CURRENT = 42
+    MISSION_ITEM_REACHED = 46
     SET_GPS_GLOBAL_ORIGIN = 48
     GPS_GLOBAL_ORIGIN = 49
     REQUEST_DATA_STREAM = 66
@@ -504,6 +508,7 @@ MESSAGE_GROUPS: dict[MsgId, StreamGroup] = {
     MsgId.NAMED_VALUE_FLOAT: StreamGroup.EXT_STAT,
     MsgId.POSITION_TARGET_LOCAL_NED: StreamGroup.EXT_STAT,
     MsgId.ATTITUDE_TARGET: StreamGroup.EXT_STAT,
+    MsgId.MISSION_CURRENT: StreamGroup.EXT_STAT,
     MsgId.GLOBAL_POSITION_INT: StreamGroup.POSITION,
     MsgId.LOCAL_POSITION_NED: StreamGroup.POSITION,
     MsgId.SERVO_OUTPUT_RAW: StreamGroup.RC_CHAN,
@@ -527,7 +532,9 @@ UNGROUPED_DEFAULT_INTERVAL_S: dict[MsgId, float] = {
 class Capability(enum.IntFlag):
     """MAV_PROTOCOL_CAPABILITY bits we claim in AUTOPILOT_VERSION."""
 
+    MISSION_FLOAT = 1
     PARAM_FLOAT = 2
+    MISSION_INT = 4
     COMMAND_INT = 8
     SET_ATTITUDE_TARGET = 64
     SET_POSITION_TARGET_LOCAL_NED = 128
@@ -537,7 +544,9 @@ class Capability(enum.IntFlag):
 
 
 CAPABILITIES = int(
-    Capability.PARAM_FLOAT
+    Capability.MISSION_FLOAT
+    | Capability.PARAM_FLOAT
+    | Capability.MISSION_INT
     | Capability.COMMAND_INT
     | Capability.SET_ATTITUDE_TARGET
     | Capability.SET_POSITION_TARGET_LOCAL_NED

@@ -43,6 +43,8 @@ from protocols.canbus import add_bus_arguments, bus_configs_from_args, open_bus
 from protocols.dronecan import ESC_COMMAND_TIMEOUT_S, ESC_STATUS_RATE_HZ, esc_node_id
 from protocols.dronecan_frames import Reassembler
 from protocols.dronecan_messages import RAW_COMMAND
+from protocols.errors import ConfigError, ProtocolError, UuvError
+from protocols.home import DEFAULT_HOME, home_argument
 from protocols.simlink import DEFAULT_SIM_HOST, DEFAULT_SIM_PORT, OdometryEncoder, SimState, time_usec_from_s
 from sitl.clock import LockstepGate, LockstepPhase, RealTimeClock
 from sitl.esc_node import EscNodes, ThrusterState
@@ -60,7 +62,6 @@ from sitl.simlink_sender import SimLinkSender, parse_endpoint
 from sitl.thrusters import ThrusterReading
 from sitl.truth_log import TruthLogHeader, TruthLogWriter
 from uuv_autopilot.gnc.attitude import from_euler
-from protocols.errors import ConfigError, ProtocolError, UuvError
 from uuv_autopilot.vehicles import load_vehicle
 
 log = logging.getLogger("uuv-plant")
@@ -437,6 +438,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--floor-depth", type=float, metavar="M", help="sea-floor depth (m, down); default: none")
     p.add_argument("--initial-depth", type=float, default=0.0, metavar="M",
                    help="start depth of the body origin (default 0)")
+    p.add_argument("--home", type=home_argument, default=DEFAULT_HOME, metavar="LAT,LON,ALT[,HDG]",
+                   help="where the vehicle starts, as ArduPilot SITL's --home: its heading is the start heading "
+                   "(default %s)" % DEFAULT_HOME.flag())
     p.add_argument("--initial-pose", type=float, nargs=6, metavar=("N", "E", "D", "ROLL", "PITCH", "YAW"),
                    help="start position (m) and attitude (degrees); overrides --initial-depth")
     p.add_argument("--log", metavar="FILE", help="ground-truth log file (CSV, see sitl.truth_log)")
@@ -520,7 +524,8 @@ def _initial_state(args) -> tuple[float, ...]:
         n, e, d, roll, pitch, yaw = args.initial_pose
         q = from_euler(math.radians(roll), math.radians(pitch), math.radians(yaw))
         return (n, e, d) + tuple(q) + (0.0,) * 6
-    return (0.0, 0.0, args.initial_depth, 1.0, 0.0, 0.0, 0.0) + (0.0,) * 6
+    q = from_euler(0.0, 0.0, math.radians(args.home.heading_deg))
+    return (0.0, 0.0, args.initial_depth) + tuple(q) + (0.0,) * 6
 
 
 def run(args: argparse.Namespace, argv: Sequence[str]) -> int:

@@ -55,8 +55,9 @@ from typing import Optional, Sequence
 import numpy as np
 
 from protocols.canbus import vcan_present
-from tools.stack import DEFAULT_GCS_LINK, BusChoice, Stack, StackConfig, StackError, free_udp_port
 from protocols.errors import ConfigError, UuvError
+from protocols.home import DEFAULT_HOME, home_argument
+from tools.stack import DEFAULT_GCS_LINK, BusChoice, Stack, StackConfig, StackError, free_udp_port
 
 SCENARIO_NAMES = ("paper", "steps", "roll180", "lawnmower", "robustness")
 STATUS_PERIOD_S = 1.0
@@ -98,6 +99,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--log-dir", metavar="DIR", help="log folder (default ./runs/YYYYmmdd-HHMMSS)")
     p.add_argument("--params", metavar="FILE",
                    help="autopilot parameter file to keep across runs (default: a fresh one in the log folder)")
+    p.add_argument("--mission", metavar="FILE",
+                   help="autopilot mission file to keep across runs (default: a fresh one in the log folder)")
+    p.add_argument("--home", type=home_argument, default=DEFAULT_HOME, metavar="LAT,LON,ALT[,HDG]",
+                   help="where the vehicle starts, as ArduPilot SITL's --home (default %s: the Trondheimsfjord "
+                   "off Munkholmen, sea level, heading north)" % DEFAULT_HOME.flag())
     p.add_argument("--gcs-port", type=int, default=14550, metavar="PORT",
                    help="UDP port on 127.0.0.1 the autopilot sends to for your ground station (default 14550)")
     p.add_argument("--sim-port", type=int, default=0, metavar="PORT",
@@ -177,6 +183,8 @@ def config_from_args(args: argparse.Namespace) -> StackConfig:
         sim_port=args.sim_port,
         gcs_links=(f"udpout:127.0.0.1:{args.gcs_port}",) if args.gcs_port else (DEFAULT_GCS_LINK,),
         params_path=Path(args.params) if args.params else None,
+        mission_path=Path(args.mission) if args.mission else None,
+        home=args.home,
         seed=args.seed,
         duration_s=duration,
         max_speed=speed,
@@ -276,9 +284,9 @@ def stack_run_from_log(path: Path, offset_s: float, duration_s: float) -> StackR
 def paper_report(stack: Stack, scenario, result, rate_hz: float) -> str:
     """Per-cycle metrics of the stack run vs the offline study with the same settings; figure + JSON in the log folder."""
     from tools import paper
+    from tools.offline import Actuation, OfflineResult
     from uuv_autopilot.controller_log import read_log
     from uuv_autopilot.gnc.dynamics import RigidBodyState
-    from tools.offline import Actuation, OfflineResult
 
     log = read_log(stack.controller_log_path)
     offset = scenario_time_offset(log, scenario, result.start)

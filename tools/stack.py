@@ -36,6 +36,7 @@ Log folder (``StackConfig.log_dir``)::
     controller.csv       autopilot controller log, one row per control period
     autopilot.tlog       telemetry log of the GCS links (MAVProxy format)
     params.parm          the autopilot's parameter file (unless params_path is given)
+    mission.txt          the autopilot's stored mission (unless mission_path is given)
     can.log              the CAN bus in candump -L format (record_can=True only)
     plant.stderr, autopilot.stderr, plant.stdout, autopilot.stdout
 """
@@ -56,8 +57,9 @@ from typing import Optional, Sequence
 
 from protocols.ardusub import Sensor
 from protocols.canbus import MULTICAST_GROUP, VCAN_CHANNEL, vcan_present
-from uuv_autopilot.gnc.attitude import to_euler
 from protocols.errors import ConfigError, UuvError
+from protocols.home import DEFAULT_HOME, HomeLocation
+from uuv_autopilot.gnc.attitude import to_euler
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_GCS_LINK = "udpout:127.0.0.1:14550"
@@ -148,6 +150,8 @@ class StackConfig:
     gcs_links: tuple[str, ...] = (DEFAULT_GCS_LINK,)
     monitor_port: int = 0
     params_path: Optional[Path] = None
+    mission_path: Optional[Path] = None
+    home: HomeLocation = DEFAULT_HOME  # both processes start here (the autopilot's origin, the plant's heading)
     seed: int = 0
     duration_s: Optional[float] = None
     max_speed: Optional[float] = None  # lockstep: at most this many times real time (None: as fast as it goes)
@@ -370,6 +374,10 @@ class Stack:
     def params_path(self) -> Path:
         return Path(self.config.params_path) if self.config.params_path else self.log_dir / "params.parm"
 
+    @property
+    def mission_path(self) -> Path:
+        return Path(self.config.mission_path) if self.config.mission_path else self.log_dir / "mission.txt"
+
     def _env(self) -> dict[str, str]:
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join([str(REPO)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
@@ -382,7 +390,7 @@ class Stack:
         args = [
             "--vehicle", c.vehicle, "--clock", c.clock, "--physics-rate", f"{c.physics_rate():g}",
             "--odometry-rate", f"{c.rate_hz:g}", "--sim-port", str(c.sim_port), "--seed", str(c.seed),
-            "--log", str(self.truth_log_path(start)), "-v", *c.bus.flags(),
+            "--log", str(self.truth_log_path(start)), "--home", c.home.flag(), "-v", *c.bus.flags(),
         ]
         if c.duration_s is not None:
             args += ["--duration", f"{c.duration_s:g}"]
@@ -395,7 +403,8 @@ class Stack:
         args = ["--vehicle", c.vehicle, "--clock", c.clock, "--rate", f"{c.rate_hz:g}", "--sim-port", str(c.sim_port)]
         for link in c.gcs_links:
             args += ["--gcs", link]
-        args += ["--gcs", f"udpout:127.0.0.1:{c.monitor_port}", "--params", str(self.params_path), *c.bus.flags()]
+        args += ["--gcs", f"udpout:127.0.0.1:{c.monitor_port}", "--params", str(self.params_path),
+                 "--mission", str(self.mission_path), "--home", c.home.flag(), *c.bus.flags()]
         if c.tlog:
             args += ["--tlog", str(self.tlog_path)]
         if c.controller_log:

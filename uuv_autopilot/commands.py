@@ -20,6 +20,10 @@ GET_MESSAGE_INTERVAL (510)             answered with MESSAGE_INTERVAL
 REQUEST_MESSAGE (512)                  p1 message id: sent once
 REQUEST_AUTOPILOT_CAPABILITIES (520)   p1 1: AUTOPILOT_VERSION
 DO_REPOSITION (192)                    COMMAND_INT only: a GUIDED target through the origin
+DO_SET_HOME (179)                      p1 1: home here (fresh state needed); else p5 lat, p6 lon, p7 alt
+                                       (AMSL), within HOME_MAX_DISTANCE_M of the origin (ArduPilot's 50 km)
+DO_SET_MISSION_CURRENT (224)           p1 the item to fly next (the mission protocol's set-current)
+MISSION_START (300)                    armed: AUTO, from p1 when it is > 0 (ArduSub: FAILED disarmed)
 anything else                          UNSUPPORTED
 =====================================  ======================================================
 
@@ -47,7 +51,7 @@ from protocols.ardusub import (
     Result,
     Severity,
 )
-from uuv_autopilot.gnc.geo import GlobalOrigin
+from uuv_autopilot.gnc.geo import GlobalOrigin, global_to_local
 from uuv_autopilot.mavlink_messages import CommandInt, CommandLong, SetMode
 from uuv_autopilot.modes import refusal
 from uuv_autopilot.modes.base import Pose
@@ -60,6 +64,7 @@ from uuv_autopilot.targets import (
 )
 
 NEEDS_STATE = frozenset({Mode.ALT_HOLD, Mode.SURFACE, Mode.POSHOLD, Mode.GUIDED, Mode.AUTO})
+HOME_MAX_DISTANCE_M = 50_000.0  # AP_AHRS::set_home refuses a home this far from the EKF origin
 
 
 @dataclass(frozen=True)
@@ -121,7 +126,23 @@ class RepositionAction:
     switch_to_guided: bool
 
 
-Action = Union[ArmAction, DisarmAction, ModeAction, IntervalAction, GetIntervalAction, SendMessageAction, RepositionAction]
+@dataclass(frozen=True)
+class SetHomeAction:
+    home_ned_m: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class MissionCurrentAction:
+    seq: int
+
+
+@dataclass(frozen=True)
+class MissionStartAction:
+    first_seq: Optional[int]  # None: where the mission stands
+
+
+Action = Union[ArmAction, DisarmAction, ModeAction, IntervalAction, GetIntervalAction, SendMessageAction,
+               RepositionAction, SetHomeAction, MissionCurrentAction, MissionStartAction]
 
 
 @dataclass(frozen=True)
@@ -226,11 +247,44 @@ def _common(command: int, p: tuple[float, ...], ctx: CommandContext) -> Optional
                 return _refuse(command, Result.DENIED, "Interval must be -1, 0 or > 0 us")
             return CommandOutcome(command, Result.ACCEPTED, action=IntervalAction(msg_id, interval))
         return CommandOutcome(command, Result.ACCEPTED, action=SendMessageAction(msg_id))
+    if command == Cmd.DO_SET_HOME:
+        return _set_home(p, ctx)
+    if command == Cmd.DO_SET_MISSION_CURRENT:
+        seq = _int_param(p[0])
+        if seq is None or seq < 0:
+            return _refuse(command, Result.DENIED, "DO_SET_MISSION_CURRENT param1 must be an item number >= 0")
+        return CommandOutcome(command, Result.ACCEPTED, action=MissionCurrentAction(seq))
+    if command == Cmd.MISSION_START:
+        if not ctx.armed:
+            return _refuse(command, Result.FAILED, "Mission start: arm first")
+        first = _int_param(p[0])
+        if first is None or first < 0:
+            return _refuse(command, Result.DENIED, "MISSION_START param1 must be an item number >= 0")
+        if ctx.pose is None:
+            return _refuse(command, Result.TEMPORARILY_REJECTED, "AUTO needs fresh sim-link state")
+        return CommandOutcome(command, Result.ACCEPTED, action=MissionStartAction(first or None))
     if command == Cmd.REQUEST_AUTOPILOT_CAPABILITIES:
         if p[0] != 1.0:
             return CommandOutcome(command, Result.ACCEPTED)
         return CommandOutcome(command, Result.ACCEPTED, action=SendMessageAction(MsgId.AUTOPILOT_VERSION))
     return None
+
+
+def _set_home(p: tuple[float, ...], ctx: CommandContext) -> CommandOutcome:
+    command = Cmd.DO_SET_HOME
+    if p[0] == 1.0:
+        if ctx.pose is None:
+            return _refuse(command, Result.TEMPORARILY_REJECTED, "Set home: no fresh sim-link state")
+        return CommandOutcome(command, Result.ACCEPTED, action=SetHomeAction(tuple(ctx.pose.position_ned_m)))
+    if ctx.origin is None:
+        return _refuse(command, Result.FAILED, "Set home: no global origin: send SET_GPS_GLOBAL_ORIGIN")
+    lat, lon, alt = p[4], p[5], p[6]
+    if not all(math.isfinite(v) for v in (lat, lon, alt)) or not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+        return _refuse(command, Result.DENIED, "Set home: lat -90..90, lon -180..180, alt finite")
+    home = global_to_local(ctx.origin, lat, lon, alt)
+    if math.hypot(home[0], home[1]) > HOME_MAX_DISTANCE_M:
+        return _refuse(command, Result.FAILED, f"Set home: more than {HOME_MAX_DISTANCE_M / 1000:.0f} km from origin")
+    return CommandOutcome(command, Result.ACCEPTED, action=SetHomeAction(home))
 
 
 def _reposition(cmd: CommandInt, ctx: CommandContext) -> CommandOutcome:
@@ -253,7 +307,9 @@ def handle_command(cmd: Union[CommandLong, CommandInt], ctx: CommandContext) -> 
     if isinstance(cmd, CommandInt):
         if cmd.command == Cmd.DO_REPOSITION:
             return _reposition(cmd, ctx)
-        p = tuple(cmd.params) + (float(cmd.x), float(cmd.y), cmd.z)
+        # COMMAND_INT carries latitude and longitude as degrees * 1e7 (MAV_FRAME_GLOBAL*)
+        scale = 1e-7 if cmd.command == Cmd.DO_SET_HOME else 1.0
+        p = tuple(cmd.params) + (float(cmd.x) * scale, float(cmd.y) * scale, cmd.z)
     else:
         if cmd.command == Cmd.DO_REPOSITION:
             return _refuse(cmd.command, Result.COMMAND_INT_ONLY, "DO_REPOSITION: send as COMMAND_INT")

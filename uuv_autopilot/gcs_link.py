@@ -45,6 +45,7 @@ from protocols.errors import ConfigError, LinkError, ProtocolError
 from protocols.mavlink_signing import read_key_file, signing_timestamp_now
 from uuv_autopilot.atomic_file import atomic_write
 from uuv_autopilot.mavlink_messages import Inbound, SetupSigning, Source, addressed_to, translate
+from uuv_autopilot.mission.messages import translate as translate_mission
 
 MAGIC_V1 = 0xFE
 MAGIC_V2 = 0xFD
@@ -394,7 +395,7 @@ class GcsLink:
         signed = frame[0] == MAGIC_V2 and bool(frame[2] & mavlink.MAVLINK_IFLAG_SIGNED)
         source = Source(self.index, addr, msg.get_srcSystem(), msg.get_srcComponent(), signed)
         try:
-            typed = translate(msg, source, now_s)
+            typed = translate(msg, source, now_s) or translate_mission(msg, source, now_s)
         except (ProtocolError, ValueError, TypeError):
             # ProtocolError is the expected case; the others guard odd field values pymavlink lets through
             self.stats.invalid_content += 1

@@ -9,7 +9,8 @@ controller state, the last sim-link state and the link-health times. Its
 task                rate         budget us  what
 ==================  ===========  =========  ===============================================
 sim_link_input      control      200        newest ODOMETRY (real time; lockstep: the tick's)
-mavlink_input       every pass   1000       GCS messages: commands, targets, params, sticks
+mavlink_input       every pass   1000       GCS messages: commands, targets, missions, params, sticks
+mission             every pass   300        upload re-requests and timeouts, AUTO's events, MISSION_CURRENT
 failsafe            every pass   100        failsafe decisions (failsafe.py), applied
 mode_reference      control      200        the mode's setpoint, free axes follow the state
 controller          control      1500       reference models + law + adaptation + allocation
@@ -93,9 +94,12 @@ from uuv_autopilot.commands import (
     DisarmAction,
     GetIntervalAction,
     IntervalAction,
+    MissionCurrentAction,
+    MissionStartAction,
     ModeAction,
     RepositionAction,
     SendMessageAction,
+    SetHomeAction,
     handle_command,
     handle_set_mode,
 )
@@ -116,6 +120,12 @@ from uuv_autopilot.mavlink_messages import (
     SetPositionTargetLocalNed,
     Source,
 )
+from uuv_autopilot.mission import messages as mission_messages
+from uuv_autopilot.mission.encode import encode as encode_mission_message
+from uuv_autopilot.mission.encode import encode_mission_item_reached
+from uuv_autopilot.mission.protocol import CurrentOut, MissionOutcome
+from uuv_autopilot.mission.store import MissionStore
+from uuv_autopilot.missions import MissionService
 from uuv_autopilot.modes import (
     FlightMode,
     GuidedMode,
@@ -127,6 +137,7 @@ from uuv_autopilot.modes import (
     create_mode,
     follow_measurement,
 )
+from uuv_autopilot.modes.auto import AutoMode, HomeSet, ItemReached, MissionText
 from uuv_autopilot.params import ParamStore
 from uuv_autopilot.settings import AutopilotSettings, VehicleContext, autopilot_settings, build_controller
 from uuv_autopilot.targets import Rejected, attitude_target, global_position_target, local_position_target
@@ -139,7 +150,7 @@ IDLE_WAKE_S = 0.01  # lockstep: longest wait for ODOMETRY before an idle pass
 TELEMETRY_HZ = 50.0
 TEXT_RATE_LIMIT_S = 2.0  # the same refusal text at most this often
 OVERRUN_REPORT_PERIOD_S = 10.0  # overruns are logged at most this often
-HOME_NED_M = (0.0, 0.0, 0.0)  # home is the origin of the local frame
+HOME_NED_M = (0.0, 0.0, 0.0)  # home starts at the origin of the local frame (DO_SET_HOME moves it)
 AUTOPILOT_UID_BASE = 0x5555_0000  # AUTOPILOT_VERSION.uid = base + SYSID_THISMAV
 
 
@@ -202,6 +213,8 @@ class Autopilot:
         perf: Callable[[], float] = time.perf_counter,
         controller_log: Optional[ControllerLog] = None,
         status_sink: Optional[Callable[[str], None]] = None,
+        missions: Optional[MissionService] = None,
+        origin: Optional[GlobalOrigin] = None,
     ) -> None:
         self.vehicle_context = vehicle
         self.params = params
@@ -247,7 +260,10 @@ class Autopilot:
         self.pilot_wall_s: Optional[float] = None
         self.gcs_heartbeat_wall_s: Optional[float] = None
         self.target_wall_s: Optional[float] = None
-        self.origin: Optional[GlobalOrigin] = None
+        self.origin: Optional[GlobalOrigin] = origin  # the local frame's origin (EKF origin), home at start
+        self.home_ned_m = HOME_NED_M
+        self.missions = missions if missions is not None else MissionService(MissionStore())
+        self._mission_current_sent: Optional[CurrentOut] = None
         self.decision: Optional[FailsafeDecision] = None
         self.failed: frozenset[int] = frozenset()
         self.rawcommands_sent = 0
@@ -265,6 +281,7 @@ class Autopilot:
             #    task               rate          budget_us  what
             Task("sim_link_input", CONTROL, 200, self._sim_link_input),
             Task("mavlink_input", EVERY_PASS, 1000, self._mavlink_input),
+            Task("mission", EVERY_PASS, 300, self._mission),
             Task("failsafe", EVERY_PASS, 100, self._failsafe),
             Task("mode_reference", CONTROL, 200, self._mode_reference),
             Task("controller", CONTROL, 1500, self._control),
@@ -288,6 +305,11 @@ class Autopilot:
             SetAttitudeTarget: self._on_target,
             SetGpsGlobalOrigin: self._on_origin,
         }
+        for mission_type in (mission_messages.MissionCount, mission_messages.MissionRequestList,
+                             mission_messages.MissionRequest, mission_messages.MissionItemIn,
+                             mission_messages.MissionAckIn, mission_messages.MissionClearAll,
+                             mission_messages.MissionSetCurrent, mission_messages.MissionWritePartialList):
+            self._handlers[mission_type] = self._on_mission
 
     # ------------------------------------------------------------------ the loop
 
@@ -487,10 +509,15 @@ class Autopilot:
         self.text(Severity.CRITICAL if why != "Disarmed" else Severity.INFO, why)
 
     def _set_mode(self, mode: Mode) -> bool:
-        made = create_mode(int(mode), self.settings.modes)
+        plan = None
+        if mode is Mode.AUTO:
+            plan = self.missions.plan(self.origin, self.settings.limits, self.home_ned_m, self.settings.auto)
+        made = create_mode(int(mode), self.settings.modes, plan)
         if not isinstance(made, FlightMode):
             self.text(Severity.WARNING, made.reason)
             return False
+        if isinstance(self.mode, AutoMode):
+            self.missions.left(self.mode)
         self.mode = made
         self._mode_entered = False
         self.mode_entered_wall_s = self._wall()
@@ -581,7 +608,7 @@ class Autopilot:
         self.text(Severity.INFO, "Global origin set")
         origin, unix = self.origin, self._unix()
         self.gcs.broadcast(lambda mav: tm.encode_gps_global_origin(mav, origin, unix))
-        self.gcs.broadcast(lambda mav: tm.encode_home_position(mav, origin, HOME_NED_M, unix))
+        self._send_home()
 
     def _command_context(self) -> CommandContext:
         now = self._wall()
@@ -599,7 +626,7 @@ class Autopilot:
             pose=pose,
             limits=self.settings.limits,
             origin=self.origin,
-            home_alt_m=None,
+            home_alt_m=self.home_alt_m(),
         )
 
     def _apply(self, outcome: CommandOutcome, source: Source) -> Result:
@@ -630,7 +657,33 @@ class Autopilot:
                 return Result.TEMPORARILY_REJECTED
             self.mode.set_position_target(action.target)
             self.target_wall_s = self._wall()
+        elif isinstance(action, SetHomeAction):
+            self.home_ned_m = action.home_ned_m
+            self.text(Severity.INFO, "Home set")
+            self._send_home()
+        elif isinstance(action, MissionCurrentAction):
+            outcome = self.missions.set_current_command(action.seq, self.mode, self.origin, self.home_ned_m)
+            self._send_mission(outcome)
+            if outcome.set_current is None:
+                result = Result.FAILED
+        elif isinstance(action, MissionStartAction):
+            if action.first_seq is not None and not self.missions.set_current(action.first_seq, self.mode):
+                self.text(Severity.WARNING, f"Mission start: no item {action.first_seq}")
+                return Result.DENIED
+            if self.mode.number is not Mode.AUTO and not self._set_mode(Mode.AUTO):
+                return Result.FAILED
         return result
+
+    def home_alt_m(self) -> Optional[float]:
+        """Home's altitude AMSL (the reference of the relative-altitude frames), None without an origin."""
+        return None if self.origin is None else self.origin.alt_m - self.home_ned_m[2]
+
+    def _send_home(self) -> None:
+        origin, home, unix = self.origin, self.home_ned_m, self._unix()
+        if origin is None:
+            return
+        self.gcs.broadcast(lambda mav: tm.encode_gps_global_origin(mav, origin, unix))
+        self.gcs.broadcast(lambda mav: tm.encode_home_position(mav, origin, home, unix))
 
     def _request_message(self, sched: IntervalScheduler, message_id: int) -> Result:
         if message_id in (MsgId.GPS_GLOBAL_ORIGIN, MsgId.HOME_POSITION) and self.origin is None:
@@ -655,7 +708,8 @@ class Autopilot:
         if isinstance(msg, SetPositionTargetLocalNed):
             target = local_position_target(msg, pose.position_ned_m, pose.q, self.settings.limits)
         elif isinstance(msg, SetPositionTargetGlobalInt):
-            target = global_position_target(msg, pose.position_ned_m, self.settings.limits, self.origin)
+            target = global_position_target(msg, pose.position_ned_m, self.settings.limits, self.origin,
+                                            self.home_alt_m())
         else:
             target = attitude_target(msg, self.settings.limits)
         if isinstance(target, Rejected):
@@ -666,6 +720,37 @@ class Autopilot:
         else:
             self.mode.set_position_target(target)
         self.target_wall_s = now
+
+    def _on_mission(self, msg: mission_messages.MissionInbound, now: float) -> None:
+        self._send_mission(self.missions.handle(msg, now, self.mode, self.origin, self.home_ned_m))
+
+    def _send_mission(self, outcome: MissionOutcome) -> None:
+        for severity, text in outcome.texts:
+            self.text(severity, text)
+        for out in outcome.messages:
+            if isinstance(out, CurrentOut):
+                self.gcs.broadcast(lambda mav, out=out: encode_mission_message(mav, out))
+                self._mission_current_sent = out
+            else:
+                self.gcs.reply(out.to, lambda mav, out=out: encode_mission_message(mav, out))
+
+    def _mission(self) -> None:
+        """Upload timeouts; what AUTO did this tick; MISSION_CURRENT whenever it changes."""
+        self._send_mission(self.missions.update(self._wall()))
+        if isinstance(self.mode, AutoMode):
+            for event in self.mode.take_events():
+                if isinstance(event, ItemReached):
+                    seq = event.seq
+                    self.gcs.broadcast(lambda mav: encode_mission_item_reached(mav, seq))
+                elif isinstance(event, MissionText):
+                    self.text(event.severity, event.text)
+                elif isinstance(event, HomeSet):
+                    self.home_ned_m = event.home_ned_m
+                    self._send_home()
+        current = self.missions.current(self.mode)
+        if current != self._mission_current_sent:
+            self._mission_current_sent = current
+            self.gcs.broadcast(lambda mav: encode_mission_message(mav, current))
 
     def _can_poll(self) -> None:
         self.can.poll(self._wall())
@@ -798,7 +883,9 @@ class Autopilot:
             max_heave_n=self.vehicle_context.max_wrench[2],
             comm_errors=self.gcs.stats.dropped(),
             origin=self.origin,
-            home_ned_m=HOME_NED_M,
+            home_ned_m=self.home_ned_m,
+            home_alt_m=self.home_alt_m(),
+            mission_current=self.missions.current(self.mode),
             uid=AUTOPILOT_UID_BASE + self.settings.sysid,
             rawcommands_sent=self.rawcommands_sent,
             errors=self.errors,

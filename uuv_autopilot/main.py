@@ -31,14 +31,18 @@ from typing import Sequence
 from protocols.canbus import add_bus_arguments, open_bus_from_args
 from protocols.dronecan import AUTOPILOT_NODE_ID, NODE_OFFLINE_TIMEOUT_S
 from protocols.errors import ConfigError, UuvError
+from protocols.home import DEFAULT_HOME, home_argument
 from protocols.simlink import DEFAULT_SIM_PORT
 from uuv_autopilot.can_link import CanLink
 from uuv_autopilot.clock import LockstepClock, WallClock
 from uuv_autopilot.controller_log import ControllerLogWriter
 from uuv_autopilot.gcs_link import DEFAULT_GCS_LINK, LinkSpec, Signing
+from uuv_autopilot.gnc.geo import GlobalOrigin
 from uuv_autopilot.gnc.regressor import ALL_GROUPS
 from uuv_autopilot.loop import Autopilot
 from uuv_autopilot.mavlink_gcs import GroundStation
+from uuv_autopilot.mission.store import MissionStore
+from uuv_autopilot.missions import MissionService
 from uuv_autopilot.params import MAX_GCS_LINKS, ParamStore
 from uuv_autopilot.settings import VehicleContext, param_defs_for
 from uuv_autopilot.sim_link import SimLinkReceiver
@@ -49,10 +53,19 @@ log = logging.getLogger("uuv-autopilot")
 MAX_RATE_HZ = 1000.0
 
 
+def _state_dir() -> Path:
+    base = os.environ.get("XDG_STATE_HOME") or os.path.join(os.path.expanduser("~"), ".local", "state")
+    return Path(base) / "uuv-autopilot"
+
+
 def default_params_path(vehicle_name: str) -> Path:
     """One parameter file per vehicle: each vehicle has its own defaults (uuv_autopilot.settings)."""
-    base = os.environ.get("XDG_STATE_HOME") or os.path.join(os.path.expanduser("~"), ".local", "state")
-    return Path(base) / "uuv-autopilot" / f"{vehicle_name}.parm"
+    return _state_dir() / f"{vehicle_name}.parm"
+
+
+def default_mission_path(vehicle_name: str) -> Path:
+    """The stored mission, beside the vehicle's parameter file."""
+    return _state_dir() / f"{vehicle_name}.mission"
 
 
 def _rate(text: str) -> float:
@@ -90,6 +103,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", type=_rate, metavar="HZ",
                    help="control rate (default: parameter SCHED_LOOP_RATE, 100); in lockstep the sim-link rate rules")
     p.add_argument("--params", metavar="FILE", help=f"parameter file, persisted atomically (default {default_params_path('VEHICLE')})")
+    p.add_argument("--mission", metavar="FILE",
+                   help=f"mission file, persisted atomically (default {default_mission_path('VEHICLE')})")
+    p.add_argument("--home", type=home_argument, default=DEFAULT_HOME, metavar="LAT,LON,ALT[,HDG]",
+                   help="global origin and home, as ArduPilot SITL's --home (default %s)" % DEFAULT_HOME.flag())
     p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key file (32 bytes or 64 hex digits)")
     p.add_argument("--tlog", metavar="FILE", help="telemetry log of the GCS links (MAVProxy .tlog)")
     p.add_argument("--log", metavar="FILE", help="controller log, one CSV row per control period")
@@ -127,6 +144,8 @@ def run(args: argparse.Namespace) -> int:
     except OSError as ex:
         raise ConfigError(f"cannot create the folder of parameter file {params_path}: {ex}") from ex
     params = ParamStore(param_defs_for(context), path=params_path)
+    mission_path = Path(args.mission) if args.mission else default_mission_path(vehicle.name)
+    missions = MissionService(MissionStore(mission_path))
     if args.sysid is not None:
         result = params.set("SYSID_THISMAV", args.sysid, persist=False)
         if not result.accepted:
@@ -157,7 +176,8 @@ def run(args: argparse.Namespace) -> int:
             clock = WallClock(rate, now=time.monotonic, sleep=time.sleep)
         autopilot = Autopilot(
             vehicle=context, params=params, gcs=gcs, sim=sim, can=can, clock=clock, rate_hz=rate,
-            status_sink=lambda line: print(line, file=sys.stderr, flush=True),
+            status_sink=lambda line: print(line, file=sys.stderr, flush=True), missions=missions,
+            origin=GlobalOrigin(args.home.lat_deg, args.home.lon_deg, args.home.alt_m),
         )
         if args.log:
             writer = ControllerLogWriter(
@@ -176,9 +196,10 @@ def run(args: argparse.Namespace) -> int:
         signal.signal(signal.SIGINT, stop)
         signal.signal(signal.SIGTERM, stop)
         log.info(
-            "vehicle %s, %s clock at %g Hz, GCS %s, sim link UDP %d, CAN %s, params %s",
+            "vehicle %s, %s clock at %g Hz, GCS %s, sim link UDP %d, CAN %s, params %s, mission %s (%d items), "
+            "home %s",
             vehicle.name, args.clock, rate, ", ".join(str(s) for s in specs), args.sim_port,
-            bus.config.describe(), params_path,
+            bus.config.describe(), params_path, mission_path, max(0, missions.mission.count - 1), args.home.flag(),
         )
         autopilot.run()
     finally:

@@ -42,6 +42,7 @@ from uuv_autopilot.mavlink_messages import (
     Source,
     Timesync,
 )
+from uuv_autopilot.mission.encode import encode_mission_current
 from uuv_autopilot.params import MAX_GCS_LINKS, ParamProtocol, ParamStore, Value
 from uuv_autopilot.telemetry import (
     TelemetryFrame,
@@ -96,6 +97,8 @@ def _encode(msg_id: int, mav: Any, f: TelemetryFrame) -> list[Any]:
         if f.origin is None or f.home_ned_m is None:
             return []
         return [encode_home_position(mav, f.origin, f.home_ned_m, f.unix_time_s)]
+    if msg_id == MsgId.MISSION_CURRENT:
+        return [encode_mission_current(mav, f.mission_current)] if f.mission_current is not None else []
     if msg_id in (MsgId.POSITION_TARGET_LOCAL_NED, MsgId.ATTITUDE_TARGET):
         if f.reference is None:
             return []

@@ -147,6 +147,8 @@ _ARDUSUB_DEFS = (
     _f("WPNAV_SPEED_DN", 50.0, 5.0, 500.0, "cm/s", "Descent speed limit of the position reference"),
     _f("WPNAV_ACCEL", 50.0, 5.0, 500.0, "cm/s/s", "Horizontal acceleration limit of the position reference"),
     _f("WPNAV_ACCEL_Z", 50.0, 5.0, 500.0, "cm/s/s", "Vertical acceleration limit of the position reference"),
+    _f("WPNAV_RADIUS", 200.0, 5.0, 1000.0, "cm", "AUTO: a waypoint is reached within this distance"),
+    _f("CIRCLE_RADIUS", 1000.0, 100.0, 100000.0, "cm", "AUTO: loiter-turns radius when the item gives none"),
     _i("PILOT_SPEED_UP", _I16, 100, 20, 500, "cm/s", "Ascent speed at full pilot throttle in depth-holding modes"),
     _i("PILOT_SPEED_DN", _I16, 0, 0, 500, "cm/s", "Descent speed at zero pilot throttle; 0 uses PILOT_SPEED_UP"),
     _i("PILOT_ACCEL_Z", _I16, 100, 20, 500, "cm/s/s", "Vertical acceleration of pilot depth changes"),

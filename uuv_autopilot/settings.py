@@ -32,6 +32,7 @@ from uuv_autopilot.gnc.controller import AdaptationSettings, Controller, Control
 from uuv_autopilot.gnc.lyapunov_w import WKind, WShape
 from uuv_autopilot.gnc.model import Model
 from uuv_autopilot.gnc.regressor import ParameterGroup, Regressor
+from uuv_autopilot.mission.tasks import AutoSettings
 from uuv_autopilot.modes import ModeSettings, producible_wrench
 from uuv_autopilot.params import PARAM_DEFS, ParamDef, ParamSnapshot, with_defaults
 from uuv_autopilot.targets import TargetLimits
@@ -226,6 +227,7 @@ class AutopilotSettings:
     gcs_sysid: int  # SYSID_MYGCS: whose heartbeats feed the GCS failsafe
     arming_check: int  # ARMING_CHECK bitmask
     keep_adaptation: bool  # UUV_ADAPT_KEEP
+    auto: AutoSettings  # WPNAV_*, CIRCLE_RADIUS for AUTO
 
 
 def autopilot_settings(p: ParamSnapshot, ctx: VehicleContext) -> AutopilotSettings:
@@ -237,6 +239,18 @@ def autopilot_settings(p: ParamSnapshot, ctx: VehicleContext) -> AutopilotSettin
         gcs_sysid=int(p.get("SYSID_MYGCS")),
         arming_check=int(p.get("ARMING_CHECK")),
         keep_adaptation=bool(p.get("UUV_ADAPT_KEEP")),
+        auto=auto_settings(p),
+    )
+
+
+def auto_settings(p: ParamSnapshot) -> AutoSettings:
+    """AUTO's settings from the WPNAV_ and CIRCLE_ parameters (cm to m)."""
+    return AutoSettings(
+        wp_radius_m=float(p.get("WPNAV_RADIUS")) / 100.0,
+        circle_radius_m=float(p.get("CIRCLE_RADIUS")) / 100.0,
+        speed_down_ms=float(p.get("WPNAV_SPEED_DN")) / 100.0,
+        accel_mss=float(p.get("WPNAV_ACCEL")) / 100.0,
+        accel_z_mss=float(p.get("WPNAV_ACCEL_Z")) / 100.0,
     )
 
 

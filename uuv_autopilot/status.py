@@ -23,6 +23,7 @@ from uuv_autopilot.failsafe import Failsafe, FailsafeDecision
 from uuv_autopilot.gnc.controller import ControllerOutput, ControllerState
 from uuv_autopilot.gnc.geo import GlobalOrigin
 from uuv_autopilot.gnc.vec import Vec3
+from uuv_autopilot.mission.protocol import CurrentOut
 from uuv_autopilot.telemetry import TelemetryFrame
 
 
@@ -61,6 +62,8 @@ class AutopilotSnapshot:
     comm_errors: int
     origin: Optional[GlobalOrigin]
     home_ned_m: Vec3
+    home_alt_m: Optional[float]  # AMSL, None without an origin
+    mission_current: CurrentOut  # MISSION_CURRENT as it stands
     uid: int
     rawcommands_sent: int
     errors: int
@@ -134,6 +137,8 @@ def telemetry_frame(s: AutopilotSnapshot) -> TelemetryFrame:
         named_values=named_values(s),
         origin=s.origin,
         home_ned_m=s.home_ned_m,
+        home_alt_m=s.home_alt_m,
+        mission_current=s.mission_current,
         uid=s.uid,
     )
 
@@ -152,5 +157,6 @@ def status_line(s: AutopilotSnapshot) -> str:
         f"state_age_ms={age} escs_alive={sum(s.esc_alive)}/{len(s.esc_alive)} pos_ned_m={pos} trk_err_m={trk:.4f} "
         f"att_err_deg={att:.3f} loop_hz={s.clock.rate_hz:.1f} overruns={s.clock.overruns} "
         f"work_us={s.clock.work_mean_s * 1e6:.0f} rawcommands={s.rawcommands_sent} "
-        f"errors={s.errors} failsafes={active or '-'}"
+        f"errors={s.errors} failsafes={active or '-'} "
+        f"mission={s.mission_current.seq}/{s.mission_current.total}"
     )

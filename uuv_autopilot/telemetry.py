@@ -50,6 +50,7 @@ from uuv_autopilot.gnc.attitude import rotate, to_euler
 from uuv_autopilot.gnc.geo import GlobalOrigin, local_to_global
 from uuv_autopilot.gnc.vec import Quat, Vec3
 from uuv_autopilot.mavlink_messages import RequestDataStream, Timesync
+from uuv_autopilot.mission.protocol import CurrentOut
 from uuv_autopilot.params import ParamStore, ParamValueOut, Value
 
 STATUSTEXT_LEN = 50
@@ -124,6 +125,7 @@ class TelemetryFrame:
     origin: GlobalOrigin | None = None
     home_ned_m: Vec3 | None = None
     home_alt_m: float | None = None
+    mission_current: CurrentOut | None = None
     uid: int = 0
 
 

@@ -31,7 +31,8 @@ from tests.uuv_autopilot.mission_flight import Flight, Track
 from uuv_autopilot.gnc.geo import GlobalOrigin, local_to_global
 from uuv_autopilot.mission.items import Mission, MissionItem
 from uuv_autopilot.modes import AutoMode, MissionPlan, create_mode
-from uuv_autopilot.modes.auto import CurrentItem, ItemReached, auto_settings
+from uuv_autopilot.modes.auto import CurrentItem, ItemReached
+from uuv_autopilot.settings import auto_settings
 
 ORIGIN = GlobalOrigin(47.0, 8.0, 400.0)
 RADIUS_M = 0.5

@@ -179,9 +179,9 @@ def test_system_time_timesync_ack_version_origin_home_interval():
     assert (ack.command, ack.result, ack.target_system, ack.target_component) == (400, 2, 255, 190)
     av = wire(encode_autopilot_version(TX, uid=42))
     for cap in ("MAVLINK2", "PARAM_ENCODE_C_CAST", "SET_POSITION_TARGET_LOCAL_NED", "SET_ATTITUDE_TARGET",
-                "COMMAND_INT", "SET_POSITION_TARGET_GLOBAL_INT"):
+                "COMMAND_INT", "SET_POSITION_TARGET_GLOBAL_INT", "MISSION_INT", "MISSION_FLOAT"):
         assert av.capabilities & getattr(mavlink, "MAV_PROTOCOL_CAPABILITY_" + cap)
-    for cap in ("MISSION_INT", "MISSION_FLOAT", "FTP", "PARAM_ENCODE_BYTEWISE", "TERRAIN"):
+    for cap in ("FTP", "PARAM_ENCODE_BYTEWISE", "TERRAIN"):
         assert not av.capabilities & getattr(mavlink, "MAV_PROTOCOL_CAPABILITY_" + cap)
     assert av.flight_sw_version >> 24 == 4 and av.flight_sw_version & 0xFF == 255 and av.uid == 42
     o = wire(encode_gps_global_origin(TX, ORIGIN, 1.0))

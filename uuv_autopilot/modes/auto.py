@@ -77,7 +77,6 @@ from uuv_autopilot.modes.base import (
     heading,
     ned_yaw_rate_in_target_frame,
 )
-from uuv_autopilot.params import ParamSnapshot
 from uuv_autopilot.targets import TargetLimits, wrap_pi
 
 FIRST_ITEM = 1  # seq 0 is home
@@ -126,15 +125,6 @@ class MissionFinished:
 
 
 AutoEvent = Union[ItemReached, CurrentItem, MissionText, HomeSet, MissionFinished]
-
-
-def auto_settings(p: ParamSnapshot) -> AutoSettings:
-    """AutoSettings from the WPNAV_ parameters (cm to m)."""
-    return AutoSettings(
-        speed_down_ms=float(p.get("WPNAV_SPEED_DN")) / 100.0,
-        accel_mss=float(p.get("WPNAV_ACCEL")) / 100.0,
-        accel_z_mss=float(p.get("WPNAV_ACCEL_Z")) / 100.0,
-    )
 
 
 def auto_refusal(plan: Optional[MissionPlan]) -> Optional[Refusal]:
