@@ -25,8 +25,9 @@ import argparse
 import ipaddress
 import logging
 import os
+import select
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
 import can
@@ -240,13 +241,22 @@ def open_bus_from_args(args: argparse.Namespace) -> OpenedBus:
 
 
 class CanPort:
-    """Sends DroneCAN frames and drains received ones without blocking.
+    """Sends DroneCAN frames and drains received ones without blocking: the one place
+    that turns python-can messages into the project's frames.
 
-    Translates python-can errors into LinkError. With a recorder, every frame sent
-    and every frame received is recorded once: received frames whose source node id
-    is one of ``own_node_ids`` are our own echoed back (udp_multicast delivers every
-    frame to its sender too) and are not recorded twice. The bus and the recorder
-    belong to the caller, who closes them (``OpenedBus.close``).
+    ``receive`` hands out only what DroneCAN can carry, as ``CanFrame``: classic data
+    frames with a 29-bit id. Everything else is read and skipped: error frames, remote
+    frames, 11-bit ids, CAN FD frames, and our own frames echoed back (udp_multicast
+    delivers every frame to its sender too), told by the source node id in the CAN id
+    (one of ``own_node_ids``) before anything decodes them. ``admit``, when given, sees
+    every other frame and may refuse it (the plant's simulated frame loss); a refused
+    frame is skipped as well. ``frames_read`` counts every frame taken off the bus,
+    skipped ones included.
+
+    Translates python-can errors into LinkError. With a recorder, every frame sent and
+    every frame received is recorded once: own echoes are not recorded again, refused
+    frames are. The bus and the recorder belong to the caller, who closes them
+    (``OpenedBus.close``).
     """
 
     def __init__(
@@ -255,10 +265,13 @@ class CanPort:
         *,
         recorder: can.Listener | None = None,
         own_node_ids: Iterable[int] = (),
+        admit: Callable[[CanFrame], bool] | None = None,
     ) -> None:
         self.bus = bus
         self.recorder = recorder
         self._own = frozenset(own_node_ids)
+        self._admit = admit
+        self.frames_read = 0
 
     def send(self, frames: Iterable[CanFrame]) -> int:
         """Send frames in order; return how many."""
@@ -278,13 +291,39 @@ class CanPort:
             count += 1
         return count
 
-    def receive(self) -> can.Message | None:
-        """The next received frame, or None at once when nothing is pending."""
+    def receive(self) -> CanFrame | None:
+        """The next received DroneCAN frame of another node, or None at once when nothing is pending."""
+        bus = self.bus
+        recorder = self.recorder
+        own = self._own
+        admit = self._admit
+        while True:
+            try:
+                msg = bus.recv(timeout=0.0)
+            except can.CanError as ex:
+                raise LinkError(f"CAN receive failed: {ex}") from ex
+            if msg is None:
+                return None
+            self.frames_read += 1
+            if msg.is_extended_id and (msg.arbitration_id & 0x7F) in own:
+                continue  # our own frame echoed back: recorded when it was sent
+            if recorder is not None:
+                recorder.on_message_received(msg)
+            if not msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame or msg.is_fd:
+                continue
+            frame = CanFrame(msg.arbitration_id, bytes(msg.data))
+            if admit is None or admit(frame):
+                return frame
+
+    def wait(self, timeout_s: float) -> None:
+        """Block until a frame may be pending or ``timeout_s`` passed (a short sleep where the bus has no fd)."""
+        if timeout_s <= 0.0:
+            return
         try:
-            msg = self.bus.recv(timeout=0.0)
-        except can.CanError as ex:
-            raise LinkError(f"CAN receive failed: {ex}") from ex
-        if msg is not None and self.recorder is not None:
-            if not (msg.is_extended_id and (msg.arbitration_id & 0x7F) in self._own):
-                self.recorder.on_message_received(msg)
-        return msg
+            fd = self.bus.fileno()
+        except (NotImplementedError, AttributeError):
+            fd = -1
+        if fd < 0:
+            time.sleep(min(timeout_s, 0.0005))
+            return
+        select.select([fd], [], [], timeout_s)

@@ -105,11 +105,17 @@ class ThrustToCommand(Protocol):
     def command_from_thrust(self, thrust_n: float) -> float: ...
 
 
-def int14_from_thrust(thrust_n: Sequence[float], curves: Sequence[ThrustToCommand]) -> tuple[int, ...]:
-    """RawCommand values of per-thruster forces through each thruster's curve."""
+def int14_from_thrust(
+    thrust_n: Sequence[float], curves: Sequence[ThrustToCommand], failed: frozenset[int] = frozenset()
+) -> tuple[int, ...]:
+    """RawCommand values of per-thruster forces through each thruster's curve; 0 for the
+    thrusters whose index is in ``failed`` (their force is not even looked at)."""
     if len(thrust_n) != len(curves):
         raise ValueError(f"got {len(thrust_n)} thrusts for {len(curves)} thruster curves")
-    return tuple(int14_from_command(c.command_from_thrust(t)) for t, c in zip(thrust_n, curves))
+    return tuple(
+        0 if i in failed else int14_from_command(c.command_from_thrust(t))
+        for i, (t, c) in enumerate(zip(thrust_n, curves))
+    )
 
 
 _MESSAGE_ENCODERS = {

@@ -28,7 +28,6 @@ import logging
 import math
 import os
 import random
-import select
 import shlex
 import signal
 import socket
@@ -37,11 +36,9 @@ import time
 from datetime import datetime
 from typing import Callable, Sequence
 
-import can
-
 from protocols.canbus import add_bus_arguments, bus_configs_from_args, open_bus
-from protocols.dronecan import ESC_COMMAND_TIMEOUT_S, ESC_STATUS_RATE_HZ, esc_node_id
-from protocols.dronecan_frames import Reassembler
+from protocols.dronecan import ESC_COMMAND_TIMEOUT_S, ESC_STATUS_RATE_HZ
+from protocols.dronecan_frames import CanFrame, Reassembler
 from protocols.dronecan_messages import RAW_COMMAND
 from protocols.simlink import DEFAULT_SIM_HOST, DEFAULT_SIM_PORT, OdometryEncoder, SimState, time_usec_from_s
 from sitl.clock import LockstepGate, LockstepPhase, RealTimeClock
@@ -77,67 +74,39 @@ OVERRUN_REPORT_PERIOD_S = 10.0
 
 
 class BusTap:
-    """The bus as the ESC nodes see it: frames from other nodes may be lost.
+    """What the ESC nodes hear of the bus: frames from other nodes may be lost.
 
-    Every received frame from another node is first shown to a RawCommand
-    watcher (the simulator's own view of the bus, which drives lockstep), then
-    to the seeded loss filter (the fault: the ESCs miss it). Lost frames are
-    still recorded. The plant's own frames echoed back pass untouched and draw
-    no random number, so their timing cannot disturb the seeded loss sequence.
-    Only what python-can's Bus offers that CanPort uses is here.
+    The ESC nodes' port (``protocols.canbus.CanPort``, ``admit``) shows it every frame
+    from another node, the plant's own echoes and non-DroneCAN frames already dropped,
+    and records each one, lost or not. A frame goes first to a RawCommand watcher (the
+    simulator's own view of the bus, which drives lockstep), then to the seeded loss
+    filter (the fault: the ESCs miss it). The plant's own frames never reach it, so
+    they draw no random number and their timing cannot disturb the seeded loss
+    sequence. A malformed RawCommand is counted in ``protocol_errors`` (its text in
+    ``last_protocol_error``), as the nodes count theirs.
     """
 
-    def __init__(
-        self,
-        bus: can.BusABC,
-        own_node_ids: Sequence[int],
-        on_raw_command: Callable[[float], None],
-        drop: FrameDropFilter | None = None,
-        recorder: can.Listener | None = None,
-    ) -> None:
-        self._bus = bus
-        self._own = frozenset(own_node_ids)
-        self._watch = Reassembler((RAW_COMMAND,), local_node_ids=self._own)
+    def __init__(self, on_raw_command: Callable[[float], None], drop: FrameDropFilter | None = None) -> None:
+        self._watch = Reassembler((RAW_COMMAND,))
         self._on_raw_command = on_raw_command
         self._drop = drop
-        self._recorder = recorder
         self.raw_commands = 0
+        self.protocol_errors = 0
+        self.last_protocol_error: str | None = None
 
-    def recv(self, timeout: float | None = None) -> can.Message | None:
-        while True:
-            msg = self._bus.recv(timeout)
-            if msg is None or not msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame:
-                return msg
-            if (msg.arbitration_id & 0x7F) in self._own:
-                return msg
-            now = time.monotonic()
-            try:
-                transfer = self._watch.push(msg.arbitration_id, bytes(msg.data), now)
-            except ProtocolError:
-                transfer = None
-            if transfer is not None:
-                self.raw_commands += 1
-                self._on_raw_command(now)
-            if self._drop is None or self._drop.keep():
-                return msg
-            if self._recorder is not None:
-                self._recorder.on_message_received(msg)
-
-    def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        self._bus.send(msg, timeout)
-
-    def wait(self, timeout_s: float) -> None:
-        """Block until a frame may be pending or timeout_s passed."""
-        if timeout_s <= 0.0:
-            return
+    def __call__(self, frame: CanFrame) -> bool:
+        """True when the ESCs receive ``frame``."""
+        now = time.monotonic()
         try:
-            fd = self._bus.fileno()
-        except (NotImplementedError, AttributeError):
-            fd = -1
-        if fd < 0:
-            time.sleep(min(timeout_s, 0.0005))
-            return
-        select.select([fd], [], [], timeout_s)
+            transfer = self._watch.push(frame.can_id, frame.data, now)
+        except ProtocolError as ex:
+            self.protocol_errors += 1
+            self.last_protocol_error = str(ex)
+            transfer = None
+        if transfer is not None:
+            self.raw_commands += 1
+            self._on_raw_command(now)
+        return self._drop is None or self._drop.keep()
 
 
 class EscReadings:
@@ -298,7 +267,7 @@ class PlantRunner:
             while gate.phase is LockstepPhase.WAITING and not self.stop_requested:
                 now = time.monotonic()
                 limit = resend_at - now if first else gate.time_left(now)
-                self.tap.wait(min(max(limit, 0.0), MAX_WAIT_S))
+                self.esc.wait(min(max(limit, 0.0), MAX_WAIT_S))
                 esc.poll(plant.time_s)
                 if gate.phase is not LockstepPhase.WAITING:
                     break
@@ -341,7 +310,7 @@ class PlantRunner:
     def _pace(self, pacer: RealTimeClock) -> None:
         """Hold the next ODOMETRY until the speed limit allows it, serving the bus meanwhile."""
         while not self.stop_requested and (left := pacer.remaining()) > 0.0:
-            self.tap.wait(left)
+            self.esc.wait(left)
             self.esc.poll(self.plant.time_s)
         pacer.advance()
 
@@ -352,7 +321,7 @@ class PlantRunner:
         """
         end = time.monotonic() + RESYNC_QUIET_S
         while not self.stop_requested and (left := end - time.monotonic()) > 0.0:
-            self.tap.wait(left)
+            self.esc.wait(left)
             self.esc.poll(self.plant.time_s)
 
     def _stall(self) -> None:
@@ -570,15 +539,16 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         opened = open_bus(bus_configs_from_args(args))
         gate = LockstepGate(args.esc_timeout)
         indices = [t.esc_index for t in vehicle.thrusters]
-        tap = BusTap(opened.bus, [esc_node_id(i) for i in indices], gate.command_received, drop, opened.recorder)
+        tap = BusTap(gate.command_received, drop)
         readings = EscReadings(plant)
         esc = EscNodes(
-            tap,
+            opened.bus,
             esc_indices=indices,
             state_provider=readings,
             status_rate_hz=args.esc_status_rate,
             command_timeout_s=args.esc_timeout,
             recorder=opened.recorder,
+            admit=tap,
         )
         if log_path is not None:
             try:
@@ -613,9 +583,11 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         runner.run()
         wall = time.monotonic() - wall0
         log.info(
-            "stopped at t = %.3f s after %.2f s wall (%.1fx real time): %d RawCommands, %d lockstep stalls%s",
+            "stopped at t = %.3f s after %.2f s wall (%.1fx real time): %d RawCommands, %d lockstep stalls%s%s",
             plant.time_s, wall, plant.time_s / wall if wall > 0 else math.inf, tap.raw_commands, gate.stalls,
             f", {drop.dropped} CAN frames dropped" if drop else "",
+            f", {tap.protocol_errors} malformed RawCommands (last: {tap.last_protocol_error})"
+            if tap.protocol_errors else "",
         )
     finally:
         if truth is not None:

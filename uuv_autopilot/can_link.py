@@ -1,10 +1,14 @@
 """Autopilot end of the DroneCAN thruster bus.
 
-Broadcasts uavcan.equipment.esc.RawCommand every control period (zeros while
-disarmed), tracks every ESC from its esc.Status and NodeStatus, declares an ESC
-lost when it goes silent, answers GetNodeInfo and publishes its own NodeStatus at
-1 Hz. Time is injected: every method that depends on it takes ``now_s`` (any
-monotonic clock, seconds), so lockstep tests can step it.
+Owns the newtons -> wire conversion: ``send_thrust`` takes the thrust demand of each
+thruster (vehicle-file order) through its curve to one int14 per ESC index, zero for
+failed thrusters and unused ESC indices, and broadcasts one
+uavcan.equipment.esc.RawCommand (every control period; ``send_zero`` while disarmed,
+``resend`` when lockstep repeats a tick). Tracks every ESC from its esc.Status and
+NodeStatus and declares an ESC lost when it goes silent. Its own node (NodeStatus at
+1 Hz, GetNodeInfo, MODE_OFFLINE on close) is the shared core,
+``protocols.dronecan_node``. Time is injected: every method that depends on it takes
+``now_s`` (any monotonic clock, seconds), so lockstep tests can step it.
 
 An ESC is ALIVE while its last esc.Status is at most ``status_timeout_s`` old and
 its node's last NodeStatus (or, before the first one, its first Status) at most
@@ -21,36 +25,26 @@ from enum import Enum
 
 import can
 
-from protocols.canbus import CanPort
 from protocols.dronecan import (
     AUTOPILOT_NODE_ID,
     ESC_STATUS_TIMEOUT_S,
     NODE_OFFLINE_TIMEOUT_S,
-    NODE_STATUS_PERIOD_S,
-    PRIORITY_NODE_STATUS,
     PRIORITY_RAW_COMMAND,
-    Decoder,
     ThrustToCommand,
-    TransferIds,
     int14_from_thrust,
-    message_frames,
     raw_command_frames,
-    service_frames,
 )
-from protocols.dronecan_frames import Transfer, TransferKind
 from protocols.dronecan_messages import (
-    NODE_STATUS,
     RAW_COMMAND,
+    RAW_COMMAND_MAX_VALUES,
     EscStatus,
-    GetNodeInfoRequest,
-    GetNodeInfoResponse,
     HardwareVersion,
     NodeHealth,
     NodeMode,
     NodeStatus,
     SoftwareVersion,
 )
-from protocols.errors import LinkError, ProtocolError
+from protocols.dronecan_node import DroneCanNode, Inbound, NodeIdentity
 
 log = logging.getLogger(__name__)
 
@@ -106,12 +100,17 @@ class _Esc:
 
 
 class CanLink:
-    """The autopilot's DroneCAN node on one python-can bus (the caller owns the bus)."""
+    """The autopilot's DroneCAN node on one python-can bus (the caller owns the bus).
+
+    ``outputs`` are the thrusters in vehicle-file order, each (esc_index, curve) with
+    ``curve.command_from_thrust``; ``esc_count`` is the length of every RawCommand.
+    """
 
     def __init__(
         self,
         bus: can.BusABC,
         *,
+        outputs: Sequence[tuple[int, ThrustToCommand]],
         esc_count: int,
         node_id: int = AUTOPILOT_NODE_ID,
         status_timeout_s: float = ESC_STATUS_TIMEOUT_S,
@@ -123,65 +122,80 @@ class CanLink:
         recorder: can.Listener | None = None,
         max_frames_per_poll: int = 2000,
     ) -> None:
-        if not 1 <= esc_count <= 20:
-            raise ValueError(f"esc_count must be 1..20 (RawCommand holds 20 values), got {esc_count!r}")
-        if not 1 <= node_id <= 127:
-            raise ValueError(f"node_id must be 1..127, got {node_id!r}")
+        if not 1 <= esc_count <= RAW_COMMAND_MAX_VALUES:
+            raise ValueError(
+                f"esc_count must be 1..{RAW_COMMAND_MAX_VALUES} (RawCommand holds 20 values), got {esc_count!r}"
+            )
+        esc_of = tuple(esc_index for esc_index, _ in outputs)
+        if len(set(esc_of)) != len(esc_of) or not all(0 <= e < esc_count for e in esc_of):
+            raise ValueError(f"thruster ESC indices must be distinct and 0..{esc_count - 1}, got {esc_of}")
         if not 0.0 < status_timeout_s <= node_offline_timeout_s:
             raise ValueError(
                 f"need 0 < status_timeout_s <= node_offline_timeout_s, got {status_timeout_s!r}, "
                 f"{node_offline_timeout_s!r}"
             )
-        if max_frames_per_poll < 1:
-            raise ValueError(f"max_frames_per_poll must be >= 1, got {max_frames_per_poll!r}")
         self.node_id = node_id
         self.esc_count = esc_count
+        self._esc_of = esc_of
+        self._curves = tuple(curve for _, curve in outputs)
         self._status_timeout_s = status_timeout_s
         self._offline_timeout_s = node_offline_timeout_s
         self._priority = command_priority
-        self._name = node_name
-        self._software = software_version
-        self._hardware = hardware_version
-        self._max_frames = max_frames_per_poll
-        self._port = CanPort(bus, recorder=recorder, own_node_ids=(node_id,))
-        self._decoder = Decoder(local_node_ids=(node_id,))
-        self._tids = TransferIds()
+        self._node = DroneCanNode(
+            bus,
+            (NodeIdentity(node_id, node_name, software_version, hardware_version),),
+            health=lambda _node_id, _now_s: self.health,
+            recorder=recorder,
+            max_frames_per_poll=max_frames_per_poll,
+        )
         self._escs = [_Esc() for _ in range(esc_count)]
         self._node_status: dict[int, tuple[NodeStatus, float]] = {}
-        self._start_s: float | None = None
-        self._next_node_status_s: float | None = None
         self.health = NodeHealth.OK
-        self.last_command: tuple[int, ...] = (0,) * esc_count
-        self._frames_sent = 0
-        self._frames_received = 0
-        self._transfers = 0
-        self._errors = 0
+        self._last: tuple[int, ...] = (0,) * esc_count
         self._foreign = 0
-        self._last_error: str | None = None
-        self._closed = False
 
     # sending
 
+    @property
+    def last_values(self) -> tuple[int, ...]:
+        """The int14 values of the last RawCommand sent, per ESC index (zeros before the first)."""
+        return self._last
+
     def send_command(self, values: Sequence[int], now_s: float) -> None:
         """Broadcast one RawCommand with one int14 per ESC index (-8191..8191)."""
-        if self._closed:
-            raise ValueError("CanLink is closed")
         if len(values) != self.esc_count:
             raise ValueError(f"RawCommand needs {self.esc_count} values (one per ESC), got {len(values)}")
-        self._started(now_s)
+        node = self._node
+        node.start(now_s)
         frames = raw_command_frames(
-            values, source_node_id=self.node_id, transfer_id=self._tids.next(RAW_COMMAND), priority=self._priority
+            values,
+            source_node_id=self.node_id,
+            transfer_id=node.transfer_id(self.node_id, RAW_COMMAND),
+            priority=self._priority,
         )
-        self._frames_sent += self._port.send(frames)
-        self.last_command = tuple(values)
+        node.send(frames)
+        self._last = tuple(values)
+
+    def send_thrust(self, command_n: Sequence[float], failed: frozenset[int], now_s: float) -> None:
+        """Broadcast the thrust demand of each thruster (N, vehicle-file order) through its curve as int14
+        per ESC index; zero for the thrusters in ``failed`` (vehicle-file indices) and unused ESC indices."""
+        if len(command_n) != len(self._curves):
+            raise ValueError(
+                f"send_thrust needs one thrust per thruster ({len(self._curves)}, vehicle-file order), "
+                f"got {len(command_n)}"
+            )
+        values = [0] * self.esc_count
+        for esc_index, value in zip(self._esc_of, int14_from_thrust(command_n, self._curves, failed)):
+            values[esc_index] = value
+        self.send_command(values, now_s)
 
     def send_zero(self, now_s: float) -> None:
         """Broadcast an all-zero RawCommand: what the link sends while disarmed."""
         self.send_command((0,) * self.esc_count, now_s)
 
-    def send_thrust(self, thrust_n: Sequence[float], curves: Sequence[ThrustToCommand], now_s: float) -> None:
-        """Broadcast forces (N) converted through each thruster's curve, then to int14."""
-        self.send_command(int14_from_thrust(thrust_n, curves), now_s)
+    def resend(self, now_s: float) -> None:
+        """Broadcast the last RawCommand again (a new transfer): lockstep repeats a tick."""
+        self.send_command(self._last, now_s)
 
     # receiving
 
@@ -190,39 +204,17 @@ class CanLink:
 
         Never blocks. Malformed frames of ours are counted (``stats``), not raised.
         """
-        if self._closed:
-            raise ValueError("CanLink is closed")
-        self._started(now_s)
-        port = self._port
-        decoder = self._decoder
-        count = 0
-        while count < self._max_frames:
-            msg = port.receive()
-            if msg is None:
-                break
-            count += 1
-            if not msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame or msg.is_fd:
-                continue
-            try:
-                received = decoder.push(msg.arbitration_id, bytes(msg.data), now_s)
-            except ProtocolError as ex:
-                self._errors += 1
-                self._last_error = str(ex)
-                log.debug("dropped malformed DroneCAN frame: %s", ex)
-                continue
-            if received is None:
-                continue
-            self._transfers += 1
-            self._handle(received.message, received.transfer, now_s)
-        self._frames_received += count
-        decoder.expire(now_s)
-        if now_s >= self._next_node_status_s:
-            self._publish_node_status(now_s)
+        node = self._node
+        before = node.stats.frames_received
+        for inbound in node.poll(now_s):
+            self._handle(inbound)
+        node.publish_node_status(now_s)
         self._update_states(now_s)
-        return count
+        return node.stats.frames_received - before
 
-    def _handle(self, message: object, transfer: Transfer, now_s: float) -> None:
-        source = transfer.source_node_id
+    def _handle(self, inbound: Inbound) -> None:
+        message = inbound.message
+        source = inbound.source_node_id
         if isinstance(message, EscStatus):
             index = message.esc_index
             if index >= self.esc_count:
@@ -233,44 +225,11 @@ class CanLink:
                 log.warning("esc_index %d now reported by node %d (was node %d)", index, source, esc.node_id)
             esc.status = message
             esc.node_id = source
-            esc.last_status_s = now_s
+            esc.last_status_s = inbound.received_s
             if esc.first_status_s is None:
-                esc.first_status_s = now_s
+                esc.first_status_s = inbound.received_s
         elif isinstance(message, NodeStatus):
-            self._node_status[source] = (message, now_s)
-        elif isinstance(message, GetNodeInfoRequest) and transfer.kind is TransferKind.REQUEST:
-            response = GetNodeInfoResponse(self._own_status(now_s), self._software, self._hardware, self._name)
-            frames = service_frames(
-                response,
-                source_node_id=self.node_id,
-                destination_node_id=source,
-                transfer_id=transfer.transfer_id,
-                priority=transfer.priority,
-            )
-            self._frames_sent += self._port.send(frames)
-
-    # own NodeStatus
-
-    def _started(self, now_s: float) -> None:
-        if self._start_s is None:
-            self._start_s = now_s
-            self._next_node_status_s = now_s
-
-    def _own_status(self, now_s: float, mode: NodeMode = NodeMode.OPERATIONAL) -> NodeStatus:
-        uptime = int(max(0.0, now_s - self._start_s))
-        return NodeStatus(min(uptime, 0xFFFFFFFF), self.health, mode)
-
-    def _publish_node_status(self, now_s: float, mode: NodeMode = NodeMode.OPERATIONAL) -> None:
-        frames = message_frames(
-            self._own_status(now_s, mode),
-            source_node_id=self.node_id,
-            transfer_id=self._tids.next(NODE_STATUS),
-            priority=PRIORITY_NODE_STATUS,
-        )
-        self._frames_sent += self._port.send(frames)
-        # Keep the 1 Hz grid, but do not burst to catch up after a long pause.
-        following = self._next_node_status_s + NODE_STATUS_PERIOD_S
-        self._next_node_status_s = following if following > now_s else now_s + NODE_STATUS_PERIOD_S
+            self._node_status[source] = (message, inbound.received_s)
 
     # ESC tracking
 
@@ -337,20 +296,13 @@ class CanLink:
 
     @property
     def stats(self) -> CanLinkStats:
-        return CanLinkStats(
-            self._frames_sent, self._frames_received, self._transfers, self._errors, self._foreign, self._last_error
-        )
+        core = self._node.stats
+        return CanLinkStats(core.frames_sent, core.frames_received, core.transfers_received, core.protocol_errors,
+                            self._foreign, core.last_protocol_error)
 
     def close(self, now_s: float | None = None) -> None:
         """Announce MODE_OFFLINE once (when ``now_s`` is given) and stop; idempotent.
 
         The bus stays open: it belongs to the caller.
         """
-        if self._closed:
-            return
-        self._closed = True
-        if now_s is not None and self._start_s is not None:
-            try:
-                self._publish_node_status(now_s, NodeMode.OFFLINE)
-            except LinkError as ex:
-                log.warning("could not announce MODE_OFFLINE on close: %s", ex)
+        self._node.close(now_s)

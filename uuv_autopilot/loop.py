@@ -77,7 +77,6 @@ from protocols.ardusub import (
     Result,
     Severity,
 )
-from protocols.dronecan import int14_from_command
 from protocols.simlink import SimState
 from uuv_autopilot import telemetry as tm
 from uuv_autopilot.commands import (
@@ -182,7 +181,7 @@ class Autopilot:
 
     gcs: a :class:`~uuv_autopilot.mavlink_gcs.GroundStation` (it answers the parameter protocol,
     TIMESYNC and stream-rate requests itself); sim: SimLinkReceiver-like (receive(), wait(timeout_s));
-    can: CanLink-like (poll, send_command, escs, lost_escs, close).
+    can: CanLink-like (poll, send_thrust, send_zero, resend, last_values, escs, lost_escs, close).
     clock: WallClock or LockstepClock. wall: monotonic seconds; unix: time.time.
     """
 
@@ -255,7 +254,6 @@ class Autopilot:
         self.output: Optional[ControllerOutput] = None
         self.used_state: Optional[ControllerState] = None
         self.controlling = False
-        self.last_values: tuple[int, ...] = (0,) * self.esc_count
         self._all_alive = (True,) * self.esc_count
         self.rawcommands_sent = 0
         self.errors = 0
@@ -365,9 +363,10 @@ class Autopilot:
         self.controlling = False
         if self.armed:
             self._disarm(f"Error: {why}, disarmed")
-        if self.task_stats["send_thrust"].runs and self.last_values != (0,) * self.esc_count:
+        if self.task_stats["send_thrust"].runs and any(self.can.last_values):
             try:
-                self._send_values((0,) * self.esc_count)
+                self.can.send_zero(self._wall())
+                self.rawcommands_sent += 1
             except Exception:  # the bus itself may be what failed
                 log.exception("could not send zero thrust")
 
@@ -387,7 +386,7 @@ class Autopilot:
         log.info("task table:\n%s", self.task_report())
         now = self._wall()
         try:
-            self.can.send_command((0,) * self.esc_count, now)
+            self.can.send_zero(now)
         except Exception:
             log.exception("could not send zero thrust at shutdown")
         try:
@@ -735,21 +734,12 @@ class Autopilot:
     def _send_thrust(self) -> None:
         out = self.output
         if out is None or not self.armed or not self.controlling:
-            values = (0,) * self.esc_count
             self.cstate = self.controller.coast(self.cstate)
+            self.can.send_zero(self._wall())
         elif self._repeat:
-            values = self.last_values
+            self.can.resend(self._wall())
         else:
-            cmd = [0] * self.esc_count
-            for i, t in enumerate(self.thrusters):
-                if i not in self.failed:
-                    cmd[t.esc_index] = int14_from_command(t.curve.command_from_thrust(out.command_n[i]))
-            values = tuple(cmd)
-        self._send_values(values)
-
-    def _send_values(self, values: tuple[int, ...]) -> None:
-        self.can.send_command(values, self._wall())
-        self.last_values = values
+            self.can.send_thrust(out.command_n, self.failed, self._wall())
         self.rawcommands_sent += 1
 
     def _log_row(self) -> None:
@@ -816,7 +806,7 @@ class Autopilot:
             status=self.status(),
             vehicle=vehicle,
             reference=self._reference_snapshot(boot),
-            outputs=tuple(v / INT14_MAX for v in self.last_values[:16]),
+            outputs=tuple(v / INT14_MAX for v in self.can.last_values[:16]),
             escs=tuple(self._esc_telemetry(now)),
             named_values=tuple(self.named_values()),
             origin=self.origin,

@@ -149,8 +149,8 @@ def run(args: argparse.Namespace) -> int:
         res.add(bus.close)
         status_timeout = min(float(params.get("UUV_ESC_TIMEOUT")), NODE_OFFLINE_TIMEOUT_S)
         esc_count = max(t.esc_index for t in vehicle.thrusters) + 1
-        can = CanLink(bus.bus, esc_count=esc_count, node_id=args.node_id, status_timeout_s=status_timeout,
-                      recorder=bus.recorder)
+        can = CanLink(bus.bus, outputs=tuple((t.esc_index, t.curve) for t in vehicle.thrusters), esc_count=esc_count,
+                      node_id=args.node_id, status_timeout_s=status_timeout, recorder=bus.recorder)
         if args.clock == "lockstep":
             clock = LockstepClock(now=time.monotonic)
         else:

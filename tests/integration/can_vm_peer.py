@@ -93,7 +93,7 @@ def run_autopilot(args: argparse.Namespace, opened: OpenedBus) -> dict:
         if time.monotonic() - start_s > args.max_s:
             return {"outcome": f"no ready file {args.ready_file} after {args.max_s} s"}
         time.sleep(0.05)
-    link = CanLink(opened.bus, esc_count=ESC_COUNT, status_timeout_s=args.timeout_s,
+    link = CanLink(opened.bus, outputs=(), esc_count=ESC_COUNT, status_timeout_s=args.timeout_s,
                    node_offline_timeout_s=max(args.timeout_s, NODE_OFFLINE_TIMEOUT_S))
     period_s = 1.0 / args.rate_hz
     start_s = time.monotonic()
@@ -221,9 +221,9 @@ def run_esc(args: argparse.Namespace, opened: OpenedBus) -> dict:
         "status_published": status_counts,
         "error_counts": [nodes.snapshot(i, end_s).error_count for i in range(ESC_COUNT)],
         "run_s": end_s - start_s,
-        "frames_sent": nodes.frames_sent,
-        "protocol_errors": nodes.protocol_errors,
-        "last_protocol_error": nodes.last_protocol_error,
+        "frames_sent": nodes.stats.frames_sent,
+        "protocol_errors": nodes.stats.protocol_errors,
+        "last_protocol_error": nodes.stats.last_protocol_error,
     }
 
 

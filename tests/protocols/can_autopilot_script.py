@@ -38,7 +38,7 @@ def main() -> int:
     stop = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(True))
     opened = open_bus_from_args(args)
-    link = CanLink(opened.bus, esc_count=args.esc_count, status_timeout_s=args.status_timeout,
+    link = CanLink(opened.bus, outputs=(), esc_count=args.esc_count, status_timeout_s=args.status_timeout,
                    recorder=opened.recorder)
     values = command_values(args.esc_count)
     period = 1.0 / args.rate

@@ -66,8 +66,8 @@ def main() -> int:
             "raw_command_count": nodes.raw_command_count,
             "last_raw_command": list(nodes.last_raw_command.values) if nodes.last_raw_command else None,
             "commands": list(nodes.commands(now)),
-            "protocol_errors": nodes.protocol_errors,
-            "frames_sent": nodes.frames_sent,
+            "protocol_errors": nodes.stats.protocol_errors,
+            "frames_sent": nodes.stats.frames_sent,
             "bus": opened.config.describe(),
         }
     finally:

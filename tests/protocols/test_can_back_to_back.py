@@ -54,7 +54,7 @@ class InProcessEscs:
         return {
             "raw_command_count": self.nodes.raw_command_count,
             "last_raw_command": list(self.nodes.last_raw_command.values),
-            "protocol_errors": self.nodes.protocol_errors,
+            "protocol_errors": self.nodes.stats.protocol_errors,
         }
 
     def close(self) -> None:
@@ -152,11 +152,11 @@ def ask_node_info(tool_bus, node_id: int, link: CanLink, escs, now_s: float) -> 
     while time.monotonic() < deadline:
         escs.step(now_s)
         link.poll(now_s)
-        msg = port.receive()
-        if msg is None:
+        frame = port.receive()
+        if frame is None:
             time.sleep(0.001)
             continue
-        got = decoder.push(msg.arbitration_id, bytes(msg.data), now_s)
+        got = decoder.push(frame.can_id, frame.data, now_s)
         if got is not None and isinstance(got.message, GetNodeInfoResponse):
             assert got.transfer.source_node_id == node_id and got.transfer.transfer_id == 7
             return got.message
@@ -167,7 +167,7 @@ def test_commands_reach_every_esc_and_status_comes_back(buses, tmp_path):
     autopilot_bus, tool_bus, escs = buses
     log_path = str(tmp_path / "autopilot.log")
     recorder = can.Logger(log_path)
-    link = CanLink(autopilot_bus, esc_count=ESC_COUNT, recorder=recorder)
+    link = CanLink(autopilot_bus, outputs=(), esc_count=ESC_COUNT, recorder=recorder)
     try:
         end = run(link, escs, 1.5)
         snapshots = link.escs(end)
@@ -197,7 +197,7 @@ def test_commands_reach_every_esc_and_status_comes_back(buses, tmp_path):
 
 def test_escs_reported_lost_after_the_status_timeout_when_silent(buses):
     autopilot_bus, _, escs = buses
-    link = CanLink(autopilot_bus, esc_count=ESC_COUNT, status_timeout_s=0.3)
+    link = CanLink(autopilot_bus, outputs=(), esc_count=ESC_COUNT, status_timeout_s=0.3)
     end = run(link, escs, 0.8)
     assert link.all_alive(end)
     escs.stop()

@@ -124,7 +124,7 @@ def test_default_falls_back_to_multicast_when_socketcan_cannot_open():
         opened.close()  # idempotent
 
 
-def test_port_records_sent_and_foreign_frames_once_in_candump_format(tmp_path):
+def test_port_drops_own_echoes_and_records_sent_and_foreign_frames_once_in_candump_format(tmp_path):
     path = str(tmp_path / "bus.log")
     port = udp_port()
     opened = open_bus(BusConfig("udp_multicast", canbus.MULTICAST_GROUP, port=port, log_path=path))
@@ -133,18 +133,18 @@ def test_port_records_sent_and_foreign_frames_once_in_candump_format(tmp_path):
         me = CanPort(opened.bus, recorder=opened.recorder, own_node_ids=(10,))
         me.send(raw_command_frames(range(8), source_node_id=10, transfer_id=1))
         CanPort(peer.bus).send(raw_command_frames([5], source_node_id=11, transfer_id=0))
-        got = 0
+        got = []
         deadline = time.monotonic() + 5.0
-        while got < 4 and time.monotonic() < deadline:
-            if me.receive() is None:
+        while me.frames_read < 4 and time.monotonic() < deadline:
+            if (frame := me.receive()) is None:
                 time.sleep(0.001)
             else:
-                got += 1
+                got.append(frame)
     finally:
         opened.close()
         peer.close()
-    # udp_multicast hands every bus its own frames too: 3 echoed + 1 from the peer
-    assert got == 4
+    # udp_multicast hands every bus its own frames too: 3 echoed (read, dropped) + 1 from the peer
+    assert me.frames_read == 4 and [f.can_id & 0x7F for f in got] == [11]
     lines = parse_candump_log(path)
     assert len(lines) == 4 and all(f.extended for f in lines)  # own frames recorded once, at send
     result = decode_candump_log(path)

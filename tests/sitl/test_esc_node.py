@@ -36,8 +36,8 @@ def bus_and_port():
 
 def drain(port):
     out = []
-    while (msg := port.receive()) is not None:
-        out.append((msg.arbitration_id, bytes(msg.data)))
+    while (frame := port.receive()) is not None:
+        out.append((frame.can_id, frame.data))
     return out
 
 
@@ -195,7 +195,7 @@ def test_everything_the_nodes_send_decodes_with_dronecan(bus_and_port):
     # 2 s at 20 Hz; staggered starts put the 40th Status of the later nodes just past 1.99 s
     for node in range(20, 28):
         assert len([t for t in result.of_type("uavcan.equipment.esc.Status") if t.source_node_id == node]) in (39, 40)
-    assert nodes.protocol_errors == 0
+    assert nodes.stats.protocol_errors == 0
 
 
 @pytest.mark.parametrize(
@@ -220,3 +220,21 @@ def test_unknown_esc_index_is_a_value_error(bus_and_port):
     nodes = make(bus_and_port[0], indices=(0,))
     with pytest.raises(ValueError, match="esc_index 3"):
         nodes.command(3, 0.0)
+
+
+def test_an_esc_taken_offline_sends_and_answers_nothing_while_the_others_go_on(bus_and_port):
+    bus, port = bus_and_port
+    nodes = make(bus, indices=(0, 1))
+    nodes.publish(0.0)
+    drain(port)
+    nodes.take_offline(1)
+    for node in (20, 21):
+        port.send(service_frames(GetNodeInfoRequest(), source_node_id=100, destination_node_id=node, transfer_id=1,
+                                 priority=30))
+    for k in range(1, 300):
+        nodes.poll(0.01 * k)
+        nodes.publish(0.01 * k)
+    after = decode_frames(drain(port))
+    # node 21's Status was due every 50 ms and its first NodeStatus at 0.5 s: it sent nothing at all
+    assert {t.source_node_id for t in after.transfers} == {20}
+    assert len(after.of_type("uavcan.protocol.GetNodeInfo")) == 1

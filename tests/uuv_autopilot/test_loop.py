@@ -1,6 +1,7 @@
 """The autopilot loop with stepped clocks: a real GroundStation on loopback UDP, in-process fakes of the
-sim link and the CAN link (the loop's contract with them is small: receive/wait, send_command/lost_escs)."""
+sim link and the CAN link (the loop's contract with them is small: receive/wait, send_thrust/send_zero/resend/lost_escs)."""
 
+import itertools
 import math
 import os
 import random
@@ -8,12 +9,13 @@ import socket
 
 os.environ.setdefault("MAVLINK20", "1")
 
+import can
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from protocols.ardusub import FORCE_ARM_MAGIC, Mode, Result
 from protocols.simlink import SimState
-from uuv_autopilot.can_link import EscLinkState, EscSnapshot
+from uuv_autopilot.can_link import CanLink, EscLinkState, EscSnapshot
 from protocols.simlink import OdometryEncoder
 from sitl.simlink_sender import SimLinkSender
 from uuv_autopilot.clock import LockstepClock, LockstepEvent, WallClock
@@ -27,6 +29,7 @@ from uuv_autopilot.vehicles import load_vehicle
 
 VEHICLE = VehicleContext.of(load_vehicle("bluerov2_heavy"))
 LEVEL = (1.0, 0.0, 0.0, 0.0)
+_fake_can_channels = itertools.count()
 
 
 def odometry(t_s, position=(0.0, 0.0, 2.0), q=LEVEL, reset_counter=7):
@@ -46,17 +49,39 @@ class FakeSim:
 
 
 class FakeCan:
-    def __init__(self, n):
-        self.esc_count = n
-        self.alive = [True] * n
+    """The real CanLink's sending side on a private virtual bus (so thrust goes through the vehicle's curves to
+    int14 per ESC index as it flies), with the ESCs' health scripted by the test; ``sent`` holds every RawCommand."""
+
+    def __init__(self, vehicle):
+        self._bus = can.Bus(interface="virtual", channel=f"fake-can-{next(_fake_can_channels)}")
+        self._link = CanLink(self._bus, outputs=tuple((t.esc_index, t.curve) for t in vehicle.thrusters),
+                             esc_count=max(t.esc_index for t in vehicle.thrusters) + 1)
+        self.esc_count = self._link.esc_count
+        self.alive = [True] * self.esc_count
         self.sent = []
         self.closed = False
 
     def poll(self, now_s):
         return 0
 
-    def send_command(self, values, now_s):
-        self.sent.append(tuple(values))
+    def _record(self):
+        self.sent.append(self._link.last_values)
+
+    def send_thrust(self, command_n, failed, now_s):
+        self._link.send_thrust(command_n, failed, now_s)
+        self._record()
+
+    def send_zero(self, now_s):
+        self._link.send_zero(now_s)
+        self._record()
+
+    def resend(self, now_s):
+        self._link.resend(now_s)
+        self._record()
+
+    @property
+    def last_values(self):
+        return self._link.last_values
 
     def lost_escs(self, now_s):
         return tuple(i for i, a in enumerate(self.alive) if not a)
@@ -69,6 +94,8 @@ class FakeCan:
         )
 
     def close(self, now_s=None):
+        self._link.close(now_s)
+        self._bus.shutdown()
         self.closed = True
 
 
@@ -112,7 +139,7 @@ class Rig:
         self.gcs = GroundStation(["udpin:127.0.0.1:0"], self.store, 0.0)
         self.client = Client(self.gcs.links[0].local_address)
         self.sim = FakeSim()
-        self.can = FakeCan(8)
+        self.can = FakeCan(VEHICLE.vehicle)
         wall = lambda: self.t[0]  # noqa: E731
         if lockstep:
             clock = LockstepClock(now=wall)
@@ -148,6 +175,7 @@ class Rig:
     def close(self):
         self.gcs.close()
         self.client.close()
+        self.can.close()
 
 
 @pytest.fixture
