@@ -16,6 +16,10 @@ it receives and stops when the stop file appears. ``--timeout-s`` is the ESC com
 timeout, or the autopilot's Status timeout (an emulated guest stalls for most of a
 second at times). Both stop with exit status 2 after ``--max-s`` or on SIGTERM/SIGINT.
 
+Each peer measures its own stalls: every gap between two passes of its loop longer
+than ``STALL_S``, as [start, end] on the guest's CLOCK_REALTIME, the clock candump
+stamps the recording with, so the host can tell a pause of the guest from a defect.
+
 The bus is the project's default (socketcan on vcan0 where it exists) unless the
 CAN flags of protocols.canbus say otherwise. The host test imports the pattern
 functions from here, so both sides agree on what was sent.
@@ -30,6 +34,7 @@ import signal
 import sys
 import time
 
+from protocols import canbus
 from protocols.canbus import OpenedBus, add_bus_arguments, open_bus_from_args
 from protocols.dronecan import AUTOPILOT_NODE_ID, NODE_OFFLINE_TIMEOUT_S, command_from_int14
 from sitl.esc_node import EscNodes, ThrusterState
@@ -40,6 +45,8 @@ RPM_AT_FULL_COMMAND = 12000  # > 8191, so distinct raw values give distinct rpm
 VOLTAGE_V = 16.0
 CURRENT_AT_FULL_COMMAND_A = 20.0
 TEMPERATURE_BASE_K = 293.0
+# The loops pass every 10-20 ms; a longer gap than this is a stall (the process could not run).
+STALL_S = 0.25
 
 # Edge values first (full scale both ways, zero, +-1), then a triangle wave per thruster.
 _EDGE_COMMANDS = (
@@ -81,6 +88,22 @@ def _write_json(path: str, data: dict) -> None:
     os.replace(tmp, path)
 
 
+class Stalls:
+    """The gaps of one loop longer than STALL_S, on the guest's CLOCK_REALTIME (candump's clock)."""
+
+    def __init__(self) -> None:
+        self.gaps: list[list[float]] = []
+        self._last: float | None = None
+
+    def tick(self) -> float:
+        """Mark a pass of the loop; return the wall time of it."""
+        now = time.time()
+        if self._last is not None and now - self._last > STALL_S:
+            self.gaps.append([self._last, now])
+        self._last = now
+        return now
+
+
 def _sleep_until(deadline_s: float) -> None:
     delay = deadline_s - time.monotonic()
     if delay > 0:
@@ -95,6 +118,8 @@ def run_autopilot(args: argparse.Namespace, opened: OpenedBus) -> dict:
         time.sleep(0.05)
     link = CanLink(opened.bus, outputs=(), esc_count=ESC_COUNT, status_timeout_s=args.timeout_s,
                    node_offline_timeout_s=max(args.timeout_s, NODE_OFFLINE_TIMEOUT_S))
+    stalls = Stalls()
+    start_wall = stalls.tick()
     period_s = 1.0 / args.rate_hz
     start_s = time.monotonic()
     seen_status_s = [None] * ESC_COUNT
@@ -113,6 +138,7 @@ def run_autopilot(args: argparse.Namespace, opened: OpenedBus) -> dict:
                 observed_rpm[snap.esc_index].append(snap.rpm)
 
     while sent < args.steps:
+        wall = stalls.tick()
         now_s = time.monotonic()
         if now_s - start_s > args.max_s:
             outcome = f"gave up after {args.max_s} s: {zeros} zeros and {sent} pattern commands sent"
@@ -128,12 +154,13 @@ def run_autopilot(args: argparse.Namespace, opened: OpenedBus) -> dict:
             polls += 1
             lost = link.lost_escs(now_s)
             if lost:
-                lost_during_pattern.append([sent, round(now_s - start_s, 3), list(lost)])
+                lost_during_pattern.append([sent, round(now_s - start_s, 3), list(lost), wall])
             link.send_command(command_pattern(sent), now_s)
             sent += 1
         # A late loop (guest pauses) skips ahead instead of bursting to catch up.
         next_s = next_s + period_s if next_s + period_s > now_s else now_s + period_s
         _sleep_until(next_s)
+    end_wall = stalls.tick()
     end_s = time.monotonic()
     poll(end_s)
     escs = [
@@ -160,6 +187,9 @@ def run_autopilot(args: argparse.Namespace, opened: OpenedBus) -> dict:
         "pattern_sent": sent,
         "armed_after_s": armed_after_s,
         "pattern_duration_s": end_s - start_s - (armed_after_s or 0.0),
+        "start_wall": start_wall,
+        "end_wall": end_wall,
+        "stalls": stalls.gaps,
         "polls_during_pattern": polls,
         "lost_during_pattern": lost_during_pattern,
         "escs": escs,
@@ -197,11 +227,14 @@ def run_esc(args: argparse.Namespace, opened: OpenedBus) -> dict:
         command_timeout_s=args.timeout_s,
         on_raw_command=lambda message, now_s: received.append(list(message.values)),
     )
+    stalls = Stalls()
     if args.ready_file:
         open(args.ready_file, "w").close()
     start_s = clock[0]
+    start_wall = stalls.tick()
     outcome = "ok"
     while not os.path.exists(args.stop_file):
+        stalls.tick()
         now_s = clock[0] = time.monotonic()
         if now_s - start_s > args.max_s:
             outcome = f"no stop file after {args.max_s} s"
@@ -209,6 +242,7 @@ def run_esc(args: argparse.Namespace, opened: OpenedBus) -> dict:
         nodes.poll(now_s)
         nodes.publish(now_s)
         _sleep_until(now_s + args.loop_s)
+    end_wall = stalls.tick()
     end_s = time.monotonic()
     nodes.poll(end_s)  # the last RawCommands may have arrived with the stop file
     return {
@@ -221,6 +255,9 @@ def run_esc(args: argparse.Namespace, opened: OpenedBus) -> dict:
         "status_published": status_counts,
         "error_counts": [nodes.snapshot(i, end_s).error_count for i in range(ESC_COUNT)],
         "run_s": end_s - start_s,
+        "start_wall": start_wall,
+        "end_wall": end_wall,
+        "stalls": stalls.gaps,
         "frames_sent": nodes.stats.frames_sent,
         "protocol_errors": nodes.stats.protocol_errors,
         "last_protocol_error": nodes.stats.last_protocol_error,
@@ -251,6 +288,8 @@ def main(argv: list[str] | None = None) -> int:
         summary = {"outcome": f"stopped by {ex}"}
     finally:
         opened.close()
+    # the checkout whose code ran: the host checks it is its own (the guest sees the host's whole root)
+    summary["repo"] = os.path.dirname(os.path.dirname(os.path.abspath(canbus.__file__)))
     _write_json(args.summary, summary)
     return 0 if summary["outcome"] == "ok" else 2
 

@@ -7,6 +7,26 @@ Status (rpm proportional to the command they apply) at 20 Hz and NodeStatus at 1
 On the host, the independent ``dronecan`` package decodes the recording, and the
 checks compare it with what each peer says it sent and saw (its JSON summary).
 Peers: tests/integration/can_vm_peer.py.
+
+Stalls of the guest. The emulated guest pauses under host load, for seconds at worst
+(once: ESCs 4 and 5 taken for lost, a NodeStatus with health WARNING, 10 NodeStatus in
+an 18 s run). So timing is judged on the guest's own clock, and a timing check
+tolerates exactly the stalls that were measured:
+
+- what the bus carried and when: candump's receive stamps (the guest kernel's clock);
+- when a peer could not run: each peer records every gap of its loop over
+  ``can_vm_peer.STALL_S`` (``stalls``, same clock).
+
+A gap in an ESC's Status or NodeStatus on the bus, a Status rate below 20 Hz or fewer
+NodeStatus than seconds are accepted only where the ESC process measured a stall that
+covers the gap (all of it but the normal period and ``SLACK_S``); likewise the
+autopilot's own NodeStatus and its stalls. An ESC reporting WARNING or a timed-out
+(zero) Status, a Status that lags the commands by over ``TIMEOUT_S``, and the
+autopilot declaring an ESC lost are accepted only where, over the ``TIMEOUT_S`` before
+it, that side had nothing to go on for all but ``SLACK_S``: the bus carried no
+RawCommand (no Status of that ESC), or the ESC process was stalled. An ESC that
+stops sending, a timeout that fires while frames flow, a schedule that runs fast or
+stays silent without a stall, still fail.
 """
 
 import importlib.util
@@ -38,6 +58,12 @@ RATE_HZ = 50.0
 TIMEOUT_S = 2.0
 # How many RawCommands a Status may lag behind the newest one on the bus: TIMEOUT_S at 50 Hz.
 MAX_LAG = 100
+# Jitter of the guest's loops and of candump's stamps that no timing check holds against a peer.
+SLACK_S = 0.3
+STATUS_PERIOD_S = 1.0 / 20.0
+NODE_STATUS_PERIOD_S = 1.0
+# a RawCommand gap longer than this is time the ESCs had no new command (the autopilot sends at 50 Hz)
+COMMAND_GAP_S = 0.1
 VM_TIMEOUT_S = 120.0
 PEER_TIMEOUT_S = 75  # coreutils timeout around each peer, inside the guest
 PEER_MAX_S = 45.0  # each peer gives up on its own before that
@@ -145,11 +171,60 @@ def _is_subsequence(part: list, whole: list) -> bool:
     return all(any(x == y for y in items) for x in part)
 
 
+def _covered_s(intervals, start: float, end: float) -> float:
+    """How much of [start, end] the union of ``intervals`` ([a, b] pairs) covers."""
+    covered, reach = 0.0, start
+    for a, b in sorted((max(a, start), min(b, end)) for a, b in intervals):
+        if b > max(a, reach):
+            covered += b - max(a, reach)
+            reach = b
+    return covered
+
+
+def _stall_at(stalls, t: float) -> float:
+    """How long the stall around ``t`` lasted (0 when the process ran then)."""
+    return max((b - a for a, b in stalls if a <= t <= b), default=0.0)
+
+
+def _gaps(times: list[float], longer_than_s: float) -> list[tuple[float, float]]:
+    return [(a, b) for a, b in zip(times, times[1:]) if b - a > longer_than_s]
+
+
+def _unexplained_gaps(times: list[float], period_s: float, stalls) -> list[tuple[float, float]]:
+    """Gaps between consecutive ``times`` over period_s + SLACK_S that the stalls do not cover
+    (stalled for less than all of the gap but one period and SLACK_S)."""
+    return [(round(a, 3), round(b, 3)) for a, b in _gaps(times, period_s + SLACK_S)
+            if _covered_s(stalls, a, b) < b - a - period_s - SLACK_S]
+
+
+def _had_nothing_to_go_on(t: float, since_s: float, quiet, stalls) -> bool:
+    """True when, over TIMEOUT_S before ``t`` (from ``since_s`` at the earliest), quiet bus time or a stall
+    of the receiving process covers all but SLACK_S: a timeout at ``t`` is then the guest's, not a defect."""
+    start = t - TIMEOUT_S
+    return start >= since_s - SLACK_S and _covered_s([*quiet, *stalls], start, t) >= TIMEOUT_S - SLACK_S
+
+
+def _quiet(times: list[float], since_s: float) -> list[tuple[float, float]]:
+    """The spans without a frame of ``times``: from ``since_s`` to the first, and the gaps over COMMAND_GAP_S."""
+    return [(since_s, times[0] if times else float("inf")), *_gaps(times, COMMAND_GAP_S)]
+
+
+def _command_quiet(run: Run) -> list[tuple[float, float]]:
+    return _quiet([t.timestamp_s for t in run.bus.of_type(RAW_COMMAND)], run.esc["start_wall"])
+
+
+def _status_quiet(run: Run, esc_index: int) -> list[tuple[float, float]]:
+    times = [t.timestamp_s for t in run.bus.of_type(ESC_STATUS) if t.source_node_id == esc_node_id(esc_index)]
+    return _quiet(times, run.autopilot["start_wall"])
+
+
 def test_both_peers_and_candump_end_cleanly_on_socketcan_vcan0(run):
     assert run.vm.returncode == 0, run.diagnosis()
     for name in ("autopilot", "esc", "candump"):
         assert _read(run.out / f"{name}.rc").strip() == "0", f"{name} failed\n{run.diagnosis()}"
     assert run.autopilot["outcome"] == "ok" and run.esc["outcome"] == "ok", run.diagnosis()
+    # the guest ran this checkout's code (it sees the host's whole root, other checkouts too)
+    assert run.autopilot["repo"] == run.esc["repo"] == str(REPO)
     # the project's default bus choice finds the guest's vcan0
     assert (run.autopilot["interface"], run.autopilot["channel"]) == ("socketcan", "vcan0")
     assert run.esc["bus"] == run.autopilot["bus"]
@@ -208,21 +283,35 @@ def test_esc_side_received_every_command_in_order(run):
 
 
 def test_each_esc_node_sends_status_with_its_esc_index_and_node_status(run):
-    run_s = run.esc["run_s"]
+    esc = run.esc
+    run_s, start, end, stalls = esc["run_s"], esc["start_wall"], esc["end_wall"], esc["stalls"]
+    quiet = _command_quiet(run)
     for i, node in enumerate(ESC_NODES):
         statuses = [t for t in run.bus.of_type(ESC_STATUS) if t.source_node_id == node]
         assert {t.payload.esc_index for t in statuses} == {i}, node
-        assert len(statuses) == run.esc["status_published"][i]
-        # 20 Hz, never faster; stalls of the emulated guest may cost some, but it keeps publishing
-        assert 5 * run_s <= len(statuses) <= 20 * run_s + 1, f"node {node}: {len(statuses)} Status in {run_s:.1f} s"
+        assert len(statuses) == esc["status_published"][i]
+        # 20 Hz, never faster, and never slower but where the ESC process was stalled
+        assert len(statuses) <= 20 * run_s + 1, f"node {node}: {len(statuses)} Status in {run_s:.1f} s"
+        times = [start, *(t.timestamp_s for t in statuses), end]
+        assert not _unexplained_gaps(times, STATUS_PERIOD_S, stalls), f"node {node}: Status gaps; stalls {stalls}"
         for t in statuses:
             assert t.payload.voltage == peer.VOLTAGE_V
             assert t.payload.temperature == pytest.approx(peer.TEMPERATURE_BASE_K + i, abs=0.25)  # float16
-        heartbeats = [t.payload for t in run.bus.of_type(NODE_STATUS) if t.source_node_id == node]
-        assert max(2, int(run_s) - 2) <= len(heartbeats) <= int(run_s) + 1, f"node {node}: {len(heartbeats)} NodeStatus"
-        uptimes = [h.uptime_sec for h in heartbeats]
-        assert uptimes == sorted(uptimes) and uptimes[-1] >= int(run_s) - 2
-        assert (heartbeats[-1].health, heartbeats[-1].mode) == (NodeHealth.OK, NodeMode.OPERATIONAL)
+        heartbeats = [t for t in run.bus.of_type(NODE_STATUS) if t.source_node_id == node]
+        assert len(heartbeats) <= int(run_s) + 1, f"node {node}: {len(heartbeats)} NodeStatus in {run_s:.1f} s"
+        times = [start, *(t.timestamp_s for t in heartbeats), end]
+        assert not _unexplained_gaps(times, NODE_STATUS_PERIOD_S, stalls), f"node {node}: NodeStatus gaps; {stalls}"
+        uptimes = [t.payload.uptime_sec for t in heartbeats]
+        assert uptimes == sorted(uptimes)
+        for t in heartbeats:
+            # uptime on the guest's clock (a stall between reading the clock and sending delays the frame),
+            # and WARNING (command timeout) only where the ESC had no command
+            behind_s = (t.timestamp_s - start) - t.payload.uptime_sec
+            assert -SLACK_S <= behind_s <= 1.0 + SLACK_S + _stall_at(stalls, t.timestamp_s), (node, t.payload)
+            assert t.payload.mode == NodeMode.OPERATIONAL
+            if t.payload.health != NodeHealth.OK:
+                assert t.payload.health == NodeHealth.WARNING
+                assert _had_nothing_to_go_on(t.timestamp_s, start, quiet, stalls), (node, t.timestamp_s - start)
 
 
 def test_status_rpm_follows_the_newest_command_on_the_bus(run):
@@ -231,6 +320,7 @@ def test_status_rpm_follows_the_newest_command_on_the_bus(run):
     mismatches = []
     pattern_rpm: dict[int, list[int]] = {i: [] for i in range(peer.ESC_COUNT)}
     first_pattern = run.autopilot["zeros_sent"]
+    quiet = _command_quiet(run)
     for t in run.bus.transfers:
         if t.type_name == RAW_COMMAND:
             commands.append(tuple(t.payload.cmd))
@@ -245,7 +335,9 @@ def test_status_rpm_follows_the_newest_command_on_the_bus(run):
         recent = [row[i] for row in reversed(commands[-1 - MAX_LAG:])]
         lag = next((k for k, v in enumerate(recent) if peer.rpm_for_value(v) == status.rpm), None)
         if lag is None:
-            mismatches.append((len(commands), i, status.rpm, recent[:5]))
+            # a timed-out ESC reports thrust zero; a stalled one the command it had
+            if not _had_nothing_to_go_on(t.timestamp_s, run.esc["start_wall"], quiet, run.esc["stalls"]):
+                mismatches.append((len(commands), i, status.rpm, recent[:5]))
             continue
         lags.append(lag)
         command = command_from_int14(recent[lag])
@@ -253,7 +345,8 @@ def test_status_rpm_follows_the_newest_command_on_the_bus(run):
         assert status.current == pytest.approx(abs(command) * peer.CURRENT_AT_FULL_COMMAND_A, rel=1e-3, abs=0.02)
         if len(commands) > first_pattern:
             pattern_rpm[i].append(status.rpm)
-    assert not mismatches, f"Status rpm matching none of the last {MAX_LAG + 1} commands: {mismatches[:10]}"
+    assert not mismatches, (f"Status rpm matching none of the last {MAX_LAG + 1} commands, with no stall or "
+                            f"command gap to explain it: {mismatches[:10]}")
     assert statistics.median(lags) <= 2, f"Status lags the bus by a median of {statistics.median(lags)} commands"
     for i, rpms in pattern_rpm.items():
         assert len(set(rpms)) >= 20, f"ESC {i} reported only {sorted(set(rpms))} while the command swept its range"
@@ -262,7 +355,11 @@ def test_status_rpm_follows_the_newest_command_on_the_bus(run):
 def test_autopilot_saw_all_eight_escs_alive_with_their_rpm(run):
     ap = run.autopilot
     assert ap["polls_during_pattern"] == STEPS
-    assert ap["lost_during_pattern"] == [], "ESCs lost during the pattern: [step, time, esc indices]"
+    # lost only where the bus carried no Status of that ESC for TIMEOUT_S (the autopilot reads every
+    # pending frame before it judges, so a stall of its own cannot make an ESC look lost)
+    unexplained = [entry for entry in ap["lost_during_pattern"] for i in entry[2]
+                   if not _had_nothing_to_go_on(entry[3], ap["start_wall"], _status_quiet(run, i), ())]
+    assert unexplained == [], "ESCs lost during the pattern: [step, time, esc indices, wall]"
     assert ap["protocol_errors"] == 0, ap["last_protocol_error"]
     assert ap["foreign_esc_status"] == 0
     last_values = [peer.command_pattern(k) for k in range(STEPS - 1 - MAX_LAG, STEPS)]
@@ -275,11 +372,16 @@ def test_autopilot_saw_all_eight_escs_alive_with_their_rpm(run):
         assert _is_subsequence(observed, on_bus), i
         assert len(set(observed)) >= 20, f"the autopilot saw ESC {i} report only {sorted(set(observed))}"
         assert esc["rpm"] == observed[-1]
-        assert esc["rpm"] in {peer.rpm_for_value(row[i]) for row in last_values}
+        recent = esc["rpm"] in {peer.rpm_for_value(row[i]) for row in last_values}
+        assert recent or _had_nothing_to_go_on(ap["end_wall"], run.esc["start_wall"], _command_quiet(run),
+                                               run.esc["stalls"]), i
 
 
 def test_the_autopilot_announces_offline_last(run):
-    own = [t.payload for t in run.bus.of_type(NODE_STATUS) if t.source_node_id == AUTOPILOT_NODE_ID]
-    assert [h.mode for h in own[:-1]] == [NodeMode.OPERATIONAL] * (len(own) - 1)
-    assert own[-1].mode == NodeMode.OFFLINE
-    assert len(own) >= int(run.autopilot["pattern_duration_s"])
+    ap = run.autopilot
+    own = [t for t in run.bus.of_type(NODE_STATUS) if t.source_node_id == AUTOPILOT_NODE_ID]
+    assert [t.payload.mode for t in own[:-1]] == [NodeMode.OPERATIONAL] * (len(own) - 1)
+    assert own[-1].payload.mode == NodeMode.OFFLINE
+    # 1 Hz from the link's start to its close, but where the autopilot process was stalled
+    times = [ap["start_wall"], *(t.timestamp_s for t in own), ap["end_wall"]]
+    assert not _unexplained_gaps(times, NODE_STATUS_PERIOD_S, ap["stalls"]), ap["stalls"]
