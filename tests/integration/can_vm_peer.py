@@ -5,7 +5,8 @@
     python can_vm_peer.py esc --summary FILE --stop-file FILE [--ready-file FILE] [--timeout-s T] [CAN flags]
 
 ``autopilot`` is a CanLink (node 10): once the ready file exists, it broadcasts
-all-zero RawCommands (disarmed) for ``--arm-after-s`` and until all ESCs are alive,
+all-zero RawCommands (disarmed), at least ``MIN_ZEROS`` of them (however slow its loop),
+for ``--arm-after-s`` and until all ESCs are alive,
 then ``command_pattern(k)`` for k = 0..N-1 at ``rate_hz``, polling ESC Status and
 NodeStatus; it records every ESC Status update it sees, creates the stop file,
 announces MODE_OFFLINE and writes its JSON summary.
@@ -16,9 +17,10 @@ it receives and stops when the stop file appears. ``--timeout-s`` is the ESC com
 timeout, or the autopilot's Status timeout (an emulated guest stalls for most of a
 second at times). Both stop with exit status 2 after ``--max-s`` or on SIGTERM/SIGINT.
 
-Each peer measures its own stalls: every gap between two passes of its loop longer
-than ``STALL_S``, as [start, end] on the guest's CLOCK_REALTIME, the clock candump
-stamps the recording with, so the host can tell a pause of the guest from a defect.
+Each peer measures its own stalls: of every gap between two passes of its loop, what
+goes beyond ``PASS_S`` (a normal pass with its sleep), as [start, end] on the guest's
+CLOCK_REALTIME, the clock candump stamps the recording with, so the host can tell a
+pause (or a crawl) of the guest from a defect.
 
 The bus is the project's default (socketcan on vcan0 where it exists) unless the
 CAN flags of protocols.canbus say otherwise. The host test imports the pattern
@@ -31,6 +33,7 @@ import argparse
 import json
 import os
 import signal
+import socket
 import sys
 import time
 
@@ -45,8 +48,12 @@ RPM_AT_FULL_COMMAND = 12000  # > 8191, so distinct raw values give distinct rpm
 VOLTAGE_V = 16.0
 CURRENT_AT_FULL_COMMAND_A = 20.0
 TEMPERATURE_BASE_K = 293.0
-# The loops pass every 10-20 ms; a longer gap than this is a stall (the process could not run).
-STALL_S = 0.25
+# The loops pass every 10-20 ms: time between two passes beyond this is a stall (the process could not run).
+PASS_S = 0.05
+# A stalled peer must not lose frames in the kernel: its socket holds seconds of the bus, as candump's does.
+SOCKET_BUFFER_BYTES = 8 * 1024 * 1024
+MIN_ZEROS = 2
+SO_RCVBUFFORCE = 33  # Linux asm-generic/socket.h; Python's socket module does not name it
 
 # Edge values first (full scale both ways, zero, +-1), then a triangle wave per thruster.
 _EDGE_COMMANDS = (
@@ -89,7 +96,8 @@ def _write_json(path: str, data: dict) -> None:
 
 
 class Stalls:
-    """The gaps of one loop longer than STALL_S, on the guest's CLOCK_REALTIME (candump's clock)."""
+    """Where one loop could not run: of each gap between passes, the part beyond PASS_S, on the guest's
+    CLOCK_REALTIME (candump's clock)."""
 
     def __init__(self) -> None:
         self.gaps: list[list[float]] = []
@@ -98,8 +106,8 @@ class Stalls:
     def tick(self) -> float:
         """Mark a pass of the loop; return the wall time of it."""
         now = time.time()
-        if self._last is not None and now - self._last > STALL_S:
-            self.gaps.append([self._last, now])
+        if self._last is not None and now - self._last > PASS_S:
+            self.gaps.append([self._last + PASS_S, now])
         self._last = now
         return now
 
@@ -145,7 +153,7 @@ def run_autopilot(args: argparse.Namespace, opened: OpenedBus) -> dict:
             break
         poll(now_s)
         if armed_after_s is None:
-            if now_s - start_s >= args.arm_after_s and link.all_alive(now_s):
+            if zeros >= MIN_ZEROS and now_s - start_s >= args.arm_after_s and link.all_alive(now_s):
                 armed_after_s = now_s - start_s
             else:
                 link.send_zero(now_s)
@@ -282,6 +290,9 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _on_signal)
     signal.signal(signal.SIGINT, _on_signal)
     opened = open_bus_from_args(args)
+    if opened.config.interface == "socketcan":
+        # root in the guest: SO_RCVBUFFORCE goes past net.core.rmem_max, as candump -r does
+        opened.bus.socket.setsockopt(socket.SOL_SOCKET, SO_RCVBUFFORCE, SOCKET_BUFFER_BYTES)
     try:
         summary = (run_autopilot if args.role == "autopilot" else run_esc)(args, opened)
     except _Stop as ex:

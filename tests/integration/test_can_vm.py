@@ -14,8 +14,9 @@ an 18 s run). So timing is judged on the guest's own clock, and a timing check
 tolerates exactly the stalls that were measured:
 
 - what the bus carried and when: candump's receive stamps (the guest kernel's clock);
-- when a peer could not run: each peer records every gap of its loop over
-  ``can_vm_peer.STALL_S`` (``stalls``, same clock).
+- when a peer could not run: each peer records, of every gap between two passes of its
+  loop, the part beyond a normal pass (``can_vm_peer.PASS_S``) (``stalls``, same clock),
+  so a crawling guest counts as stalled for exactly the time it lost.
 
 A gap in an ESC's Status or NodeStatus on the bus, a Status rate below 20 Hz or fewer
 NodeStatus than seconds are accepted only where the ESC process measured a stall that
@@ -24,7 +25,8 @@ autopilot's own NodeStatus and its stalls. An ESC reporting WARNING or a timed-o
 (zero) Status, a Status that lags the commands by over ``TIMEOUT_S``, and the
 autopilot declaring an ESC lost are accepted only where, over the ``TIMEOUT_S`` before
 it, that side had nothing to go on for all but ``SLACK_S``: the bus carried no
-RawCommand (no Status of that ESC), or the ESC process was stalled. An ESC that
+RawCommand (no Status of that ESC), or the receiving process was stalled (a poll stamps
+what it reads with the time it was called at). An ESC that
 stops sending, a timeout that fires while frames flow, a schedule that runs fast or
 stays silent without a stall, still fail.
 """
@@ -64,9 +66,11 @@ STATUS_PERIOD_S = 1.0 / 20.0
 NODE_STATUS_PERIOD_S = 1.0
 # a RawCommand gap longer than this is time the ESCs had no new command (the autopilot sends at 50 Hz)
 COMMAND_GAP_S = 0.1
-VM_TIMEOUT_S = 120.0
-PEER_TIMEOUT_S = 75  # coreutils timeout around each peer, inside the guest
-PEER_MAX_S = 45.0  # each peer gives up on its own before that
+# Hard limits against a hung run only: a loaded host slows the guest severalfold (a quiet run takes ~60 s).
+VM_TIMEOUT_S = 420.0
+CANDUMP_TIMEOUT_S = 330  # coreutils timeout around candump, inside the guest
+PEER_TIMEOUT_S = 300  # coreutils timeout around each peer, inside the guest
+PEER_MAX_S = 240.0  # each peer gives up on its own before that
 
 RAW_COMMAND = "uavcan.equipment.esc.RawCommand"
 ESC_STATUS = "uavcan.equipment.esc.Status"
@@ -79,7 +83,7 @@ out=$1 python=$2 peer=$3 steps=$4 rate=$5 timeout_s=$6 peer_timeout=$7 peer_max=
 stop=/tmp/can_vm_stop ready=/tmp/can_vm_esc_ready
 # candump writes to the guest's tmpfs, with a large socket buffer: a 9p write that stalls
 # candump must not make its socket drop frames (-d reports any drop in the log).
-timeout 100 {candump} -L -d -r 8388608 vcan0 > /tmp/candump.log 2> "$out/candump.err" &
+timeout {candump_timeout} {candump} -L -d -r 8388608 vcan0 > /tmp/candump.log 2> "$out/candump.err" &
 dump=$!
 i=0
 until grep -Eq '^ +vcan0 ' /proc/net/can/rcvlist_all || [ $i -ge 300 ]; do sleep 0.1; i=$((i + 1)); done
@@ -147,7 +151,7 @@ def _decode(log: Path):
 def run(tmp_path_factory) -> Run:
     require_vm()
     out = tmp_path_factory.mktemp("can_vm")
-    script = GUEST_SCRIPT.format(candump=CANDUMP)
+    script = GUEST_SCRIPT.format(candump=CANDUMP, candump_timeout=CANDUMP_TIMEOUT_S)
     args = [str(out), sys.executable, str(PEER_SCRIPT), str(STEPS), str(RATE_HZ), str(TIMEOUT_S), str(PEER_TIMEOUT_S),
             str(PEER_MAX_S)]
     result = vm.run_script_in_vm(script, REPO, {"PYTHONPATH": str(REPO)}, timeout_s=VM_TIMEOUT_S,
@@ -264,7 +268,7 @@ def test_raw_commands_on_the_bus_are_the_zeros_then_the_sent_pattern_in_order(ru
     assert {(t.source_node_id, t.priority, t.frame_count) for t in commands} == {(AUTOPILOT_NODE_ID,
                                                                                  PRIORITY_RAW_COMMAND, 3)}
     sent = _sent_commands(run)
-    assert run.autopilot["zeros_sent"] >= 2  # disarmed first: the ESCs are alive before the pattern starts
+    assert run.autopilot["zeros_sent"] >= peer.MIN_ZEROS  # disarmed first: the ESCs are alive before the pattern starts
     assert [list(t.payload.cmd) for t in commands] == sent
     # the pattern reaches full scale both ways, and every thruster is driven both ways
     values = [v for row in sent for v in row]
@@ -355,10 +359,10 @@ def test_status_rpm_follows_the_newest_command_on_the_bus(run):
 def test_autopilot_saw_all_eight_escs_alive_with_their_rpm(run):
     ap = run.autopilot
     assert ap["polls_during_pattern"] == STEPS
-    # lost only where the bus carried no Status of that ESC for TIMEOUT_S (the autopilot reads every
-    # pending frame before it judges, so a stall of its own cannot make an ESC look lost)
+    # lost only where the bus carried no Status of that ESC for TIMEOUT_S, or the autopilot was stalled
+    # (a poll stamps all it reads with the time it was called at: stalled inside, it reads fresh frames as old)
     unexplained = [entry for entry in ap["lost_during_pattern"] for i in entry[2]
-                   if not _had_nothing_to_go_on(entry[3], ap["start_wall"], _status_quiet(run, i), ())]
+                   if not _had_nothing_to_go_on(entry[3], ap["start_wall"], _status_quiet(run, i), ap["stalls"])]
     assert unexplained == [], "ESCs lost during the pattern: [step, time, esc indices, wall]"
     assert ap["protocol_errors"] == 0, ap["last_protocol_error"]
     assert ap["foreign_esc_status"] == 0
