@@ -112,10 +112,10 @@ def int14_from_thrust(
     thrusters whose index is in ``failed`` (their force is not even looked at)."""
     if len(thrust_n) != len(curves):
         raise ValueError(f"got {len(thrust_n)} thrusts for {len(curves)} thruster curves")
-    return tuple(
+    return tuple([
         0 if i in failed else int14_from_command(c.command_from_thrust(t))
         for i, (t, c) in enumerate(zip(thrust_n, curves))
-    )
+    ])
 
 
 _MESSAGE_ENCODERS = {

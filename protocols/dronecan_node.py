@@ -4,8 +4,8 @@ What every node of ours does, whatever it is for:
 
 - one ``CanPort`` for all its node ids: their own frames echoed back are dropped by the
   source node id in the CAN id, before any decoding;
-- reassembly and decoding (``protocols.dronecan.Decoder``); a malformed transfer of ours
-  is counted (``stats``) and dropped, never raised;
+- reassembly and decoding (``Reassembler``, ``protocols.dronecan.decode_transfer``); a
+  malformed transfer of ours is counted (``stats``) and dropped, never raised;
 - transfer ids per (sending node, data type, destination);
 - ``poll`` yields every received transfer as an ``Inbound`` (decoded message, source node
   id, the poll's time) and answers ``GetNodeInfo`` itself, from the addressed node;
@@ -29,15 +29,16 @@ import can
 
 from protocols.canbus import CanPort
 from protocols.dronecan import (
+    DATA_TYPES,
     NODE_STATUS_PERIOD_S,
     PRIORITY_NODE_STATUS,
-    Decoder,
     Message,
     TransferIds,
+    decode_transfer,
     message_frames,
     service_frames,
 )
-from protocols.dronecan_frames import MAX_NODE_ID, CanFrame, DataType
+from protocols.dronecan_frames import MAX_NODE_ID, CanFrame, DataType, Reassembler
 from protocols.dronecan_messages import (
     NODE_STATUS,
     GetNodeInfoRequest,
@@ -91,6 +92,7 @@ class Schedule:
     """Deadlines on a fixed period grid for ``count`` senders, sender k starting k/count of a period late.
 
     After a pause longer than a period the next deadline is one period from now: no burst to catch up.
+    ``next_s`` is the earliest deadline of all, so a caller can skip the senders until then.
     """
 
     def __init__(self, period_s: float, count: int) -> None:
@@ -98,10 +100,12 @@ class Schedule:
             raise ValueError(f"a schedule needs a period > 0 s and >= 1 sender, got {period_s!r} s, {count!r}")
         self._period_s = period_s
         self._due_s = [0.0] * count
+        self.next_s = 0.0
 
     def start(self, now_s: float) -> None:
         n = len(self._due_s)
         self._due_s = [now_s + k * self._period_s / n for k in range(n)]
+        self.next_s = now_s
 
     def due(self, k: int, now_s: float) -> bool:
         """True when sender k is due at ``now_s``; its next deadline is then set."""
@@ -110,6 +114,7 @@ class Schedule:
             return False
         following = due_s + self._period_s
         self._due_s[k] = following if following > now_s else now_s + self._period_s
+        self.next_s = min(self._due_s)
         return True
 
 
@@ -140,7 +145,7 @@ class DroneCanNode:
         self._health = health
         self._max_frames = max_frames_per_poll
         self._port = CanPort(bus, recorder=recorder, own_node_ids=ids, admit=admit)
-        self._decoder = Decoder(local_node_ids=ids)
+        self._reassembler = Reassembler(DATA_TYPES, local_node_ids=ids)
         self._tids = {node_id: TransferIds() for node_id in ids}
         self._node_status = Schedule(NODE_STATUS_PERIOD_S, len(ids))
         self._silent: set[int] = set()
@@ -190,31 +195,32 @@ class DroneCanNode:
         stale partial transfers are dropped then.
         """
         self._check_open()
-        self.start(now_s)
+        if self.started_s is None:
+            self.start(now_s)
         port = self._port
-        decoder = self._decoder
+        reassembler = self._reassembler
         limit = port.frames_read + self._max_frames
         while port.frames_read < limit:
             frame = port.receive()
             if frame is None:
                 break
             try:
-                received = decoder.push(frame.can_id, frame.data, now_s)
+                transfer = reassembler.push(frame.can_id, frame.data, now_s)
+                message = None if transfer is None else decode_transfer(transfer)
             except ProtocolError as ex:
                 self._errors += 1
                 self._last_error = str(ex)
                 log.debug("dropped malformed DroneCAN frame: %s", ex)
                 continue
-            if received is None:
+            if message is None:
                 continue
             self._transfers += 1
-            transfer = received.transfer
-            if isinstance(received.message, GetNodeInfoRequest):
+            if isinstance(message, GetNodeInfoRequest):
                 self._answer_node_info(transfer.destination_node_id, transfer.source_node_id,
                                        transfer.transfer_id, transfer.priority, now_s)
                 continue
-            yield Inbound(received.message, transfer.source_node_id, now_s)
-        decoder.expire(now_s)
+            yield Inbound(message, transfer.source_node_id, now_s)
+        reassembler.expire(now_s)
 
     def _answer_node_info(self, node_id: int, client_id: int, transfer_id: int, priority: int, now_s: float) -> None:
         if node_id in self._silent:
@@ -239,13 +245,21 @@ class DroneCanNode:
 
     def publish_node_status(self, now_s: float) -> int:
         """Send the NodeStatus of every node that is due and not silent; return frames sent."""
-        self.start(now_s)
+        if self.started_s is None:
+            self.start(now_s)
         schedule = self._node_status
+        if now_s < schedule.next_s:
+            return 0
         frames: list[CanFrame] = []
         for k, node_id in enumerate(self.node_ids):
             if node_id not in self._silent and schedule.due(k, now_s):
                 frames.extend(self._node_status_frames(node_id, now_s, NodeMode.OPERATIONAL))
         return self.send(frames) if frames else 0
+
+    @property
+    def frames_received(self) -> int:
+        """Every frame read off the bus so far (``stats.frames_received``, without building the stats)."""
+        return self._port.frames_read
 
     @property
     def stats(self) -> NodeStats:

@@ -250,7 +250,7 @@ class EscNodes:
         self._update_timeouts(now_s)
         node = self._node
         frames = []
-        for k, esc in enumerate(self._escs):
+        for k, esc in enumerate(self._escs if now_s >= self._status.next_s else ()):
             if node.is_silent(esc.node_id) or not self._status.due(k, now_s):
                 continue
             state = self._provider(esc.esc_index)

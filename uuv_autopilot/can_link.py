@@ -205,12 +205,12 @@ class CanLink:
         Never blocks. Malformed frames of ours are counted (``stats``), not raised.
         """
         node = self._node
-        before = node.stats.frames_received
+        before = node.frames_received
         for inbound in node.poll(now_s):
             self._handle(inbound)
         node.publish_node_status(now_s)
         self._update_states(now_s)
-        return node.stats.frames_received - before
+        return node.frames_received - before
 
     def _handle(self, inbound: Inbound) -> None:
         message = inbound.message

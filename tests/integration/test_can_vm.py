@@ -33,6 +33,7 @@ stays silent without a stall, still fail.
 
 import importlib.util
 import json
+import math
 import statistics
 import sys
 from dataclasses import dataclass
@@ -209,8 +210,11 @@ def _had_nothing_to_go_on(t: float, since_s: float, quiet, stalls) -> bool:
 
 
 def _quiet(times: list[float], since_s: float) -> list[tuple[float, float]]:
-    """The spans without a frame of ``times``: from ``since_s`` to the first, and the gaps over COMMAND_GAP_S."""
-    return [(since_s, times[0] if times else float("inf")), *_gaps(times, COMMAND_GAP_S)]
+    """The spans without a frame of ``times``: from ``since_s`` to the first, the gaps over COMMAND_GAP_S,
+    and from the last on."""
+    if not times:
+        return [(since_s, math.inf)]
+    return [(since_s, times[0]), *_gaps(times, COMMAND_GAP_S), (times[-1], math.inf)]
 
 
 def _command_quiet(run: Run) -> list[tuple[float, float]]:
