@@ -4,8 +4,17 @@ Run by tests/integration/test_stack_vm.py (never by pytest directly). The
 guest runs Python about 16x slower than the host, so the stack runs in
 lockstep at a low control rate with the paper vehicle (its large inertia is
 at ease with 20 Hz), and the wall-clock health limits are widened so a stall
-of the emulated guest is not taken for a dead link: UUV_SIM_TIMEOUT and
-UUV_ESC_TIMEOUT 5 s, FS_GCS_TIMEOUT 60 s, the plant's ESC/lockstep timeout 5 s.
+of the emulated guest is not taken for a dead link. Lockstep makes everything
+else independent of the wall clock; these limits are what a stall can still
+trip, so the run tolerates a stated stall: up to 10 s, the largest
+UUV_SIM_TIMEOUT (a stale state disarms, which would end the flight), with
+UUV_ESC_TIMEOUT 10 s, FS_GCS_TIMEOUT 120 s and the plant's ESC/lockstep timeout
+10 s. (Under a loaded host the guest has been seen to stall for seconds: the
+5 s used before was too close.) An ESC silent for over 3 s is still taken for
+lost (DroneCAN's offline timeout, which the autopilot does not widen): its
+thruster is re-allocated around and comes back with the ESC, which the flight's
+checks (errors at the end of each 25 s hold) absorb. A longer stall fails the
+run, as a dead link would.
 
 The flight: arm, GUIDED, a position step, then an attitude step; the logs
 the host checks and a JSON summary go to --out.
@@ -31,7 +40,7 @@ from tools.stack import BusChoice  # noqa: E402
 
 TARGET = (1.0, 0.0, 2.0)
 ROLL_90 = (math.cos(math.pi / 4), math.sin(math.pi / 4), 0.0, 0.0)
-GUEST_PARAMS = (("UUV_SIM_TIMEOUT", 5.0), ("UUV_ESC_TIMEOUT", 5.0), ("FS_GCS_TIMEOUT", 60.0))
+GUEST_PARAMS = (("UUV_SIM_TIMEOUT", 10.0), ("UUV_ESC_TIMEOUT", 10.0), ("FS_GCS_TIMEOUT", 120.0))
 
 
 def main() -> int:
@@ -45,7 +54,7 @@ def main() -> int:
     summary: dict = {"outcome": "started", "rate_hz": args.rate, "hold_s": args.hold_s}
     flight = Flight(Path("/tmp/stack_vm"), vehicle="paper", rate_hz=args.rate,
                     bus=BusChoice("socketcan", "vcan0"), params=GUEST_PARAMS,
-                    plant_args=("--initial-depth", "1", "--esc-timeout", "5"), health_timeout_s=240.0)
+                    plant_args=("--initial-depth", "1", "--esc-timeout", "10"), health_timeout_s=240.0)
     wall0 = time.monotonic()
     try:
         with flight as f:
