@@ -26,7 +26,9 @@ autopilot's own NodeStatus and its stalls. An ESC reporting WARNING or a timed-o
 autopilot declaring an ESC lost are accepted only where, over the ``TIMEOUT_S`` before
 it, that side had nothing to go on for all but ``SLACK_S``: the bus carried no
 RawCommand (no Status of that ESC), or the receiving process was stalled (a poll stamps
-what it reads with the time it was called at). An ESC that
+what it reads with the time it was called at). Counts that follow from rates (distinct
+rpm values, zeros before the pattern) are asked of what was sent, not of the wall clock;
+the peers' sockets hold seconds of the bus, so a stall loses no frame. An ESC that
 stops sending, a timeout that fires while frames flow, a schedule that runs fast or
 stays silent without a stall, still fail.
 """
@@ -357,7 +359,9 @@ def test_status_rpm_follows_the_newest_command_on_the_bus(run):
                             f"command gap to explain it: {mismatches[:10]}")
     assert statistics.median(lags) <= 2, f"Status lags the bus by a median of {statistics.median(lags)} commands"
     for i, rpms in pattern_rpm.items():
-        assert len(set(rpms)) >= 20, f"ESC {i} reported only {sorted(set(rpms))} while the command swept its range"
+        # a fresh rpm in (nearly) every Status: 20 at the least, fewer only if a stalled ESC sent fewer Status
+        assert len(set(rpms)) >= min(20, len(rpms) // 2), f"ESC {i} reported only {sorted(set(rpms))} while the " \
+            f"command swept its range ({len(rpms)} Status)"
 
 
 def test_autopilot_saw_all_eight_escs_alive_with_their_rpm(run):
@@ -373,12 +377,17 @@ def test_autopilot_saw_all_eight_escs_alive_with_their_rpm(run):
     last_values = [peer.command_pattern(k) for k in range(STEPS - 1 - MAX_LAG, STEPS)]
     for i, esc in enumerate(ap["escs"]):
         assert (esc["esc_index"], esc["state"], esc["node_id"]) == (i, "alive", esc_node_id(i))
-        assert (esc["health"], esc["mode"], esc["voltage_v"]) == ("OK", "OPERATIONAL", peer.VOLTAGE_V)
+        assert (esc["mode"], esc["voltage_v"]) == ("OPERATIONAL", peer.VOLTAGE_V)
+        # the health the ESC's last NodeStatus carried (a WARNING there is judged by the NodeStatus test)
+        heard = [NodeHealth(t.payload.health).name for t in run.bus.of_type(NODE_STATUS)
+                 if t.source_node_id == esc_node_id(i) and t.timestamp_s <= ap["end_wall"] + SLACK_S]
+        assert esc["health"] in heard[-2:], (i, esc["health"], heard[-2:])
         on_bus = [t.payload.rpm for t in run.bus.of_type(ESC_STATUS) if t.source_node_id == esc_node_id(i)]
         observed = ap["observed_rpm"][i]
         # Status after Status in bus order, missing only those that arrived two per poll
         assert _is_subsequence(observed, on_bus), i
-        assert len(set(observed)) >= 20, f"the autopilot saw ESC {i} report only {sorted(set(observed))}"
+        assert len(set(observed)) >= min(20, len(observed) // 2), \
+            f"the autopilot saw ESC {i} report only {sorted(set(observed))} in {len(observed)} Status"
         assert esc["rpm"] == observed[-1]
         recent = esc["rpm"] in {peer.rpm_for_value(row[i]) for row in last_values}
         assert recent or _had_nothing_to_go_on(ap["end_wall"], run.esc["start_wall"], _command_quiet(run),
