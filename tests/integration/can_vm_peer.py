@@ -5,7 +5,8 @@
     python can_vm_peer.py esc --summary FILE --stop-file FILE [--ready-file FILE] [--timeout-s T] [CAN flags]
 
 ``autopilot`` is a CanLink (node 10): once the ready file exists, it broadcasts
-all-zero RawCommands (disarmed) for ``--arm-after-s`` and until all ESCs are alive,
+all-zero RawCommands (disarmed), at least ``MIN_ZEROS`` of them (however slow its loop),
+for ``--arm-after-s`` and until all ESCs are alive,
 then ``command_pattern(k)`` for k = 0..N-1 at ``rate_hz``, polling ESC Status and
 NodeStatus; it records every ESC Status update it sees, creates the stop file,
 announces MODE_OFFLINE and writes its JSON summary.
@@ -15,6 +16,11 @@ timeout); it creates the ready file once its bus is open, records every RawComma
 it receives and stops when the stop file appears. ``--timeout-s`` is the ESC command
 timeout, or the autopilot's Status timeout (an emulated guest stalls for most of a
 second at times). Both stop with exit status 2 after ``--max-s`` or on SIGTERM/SIGINT.
+
+Each peer measures its own stalls: of every gap between two passes of its loop, what
+goes beyond ``PASS_S`` (a normal pass with its sleep), as [start, end] on the guest's
+CLOCK_REALTIME, the clock candump stamps the recording with, so the host can tell a
+pause (or a crawl) of the guest from a defect.
 
 The bus is the project's default (socketcan on vcan0 where it exists) unless the
 CAN flags of protocols.canbus say otherwise. The host test imports the pattern
@@ -27,9 +33,11 @@ import argparse
 import json
 import os
 import signal
+import socket
 import sys
 import time
 
+from protocols import canbus
 from protocols.canbus import OpenedBus, add_bus_arguments, open_bus_from_args
 from protocols.dronecan import AUTOPILOT_NODE_ID, NODE_OFFLINE_TIMEOUT_S, command_from_int14
 from sitl.esc_node import EscNodes, ThrusterState
@@ -40,6 +48,12 @@ RPM_AT_FULL_COMMAND = 12000  # > 8191, so distinct raw values give distinct rpm
 VOLTAGE_V = 16.0
 CURRENT_AT_FULL_COMMAND_A = 20.0
 TEMPERATURE_BASE_K = 293.0
+# The loops pass every 10-20 ms: time between two passes beyond this is a stall (the process could not run).
+PASS_S = 0.05
+# A stalled peer must not lose frames in the kernel: its socket holds seconds of the bus, as candump's does.
+SOCKET_BUFFER_BYTES = 8 * 1024 * 1024
+MIN_ZEROS = 2
+SO_RCVBUFFORCE = 33  # Linux asm-generic/socket.h; Python's socket module does not name it
 
 # Edge values first (full scale both ways, zero, +-1), then a triangle wave per thruster.
 _EDGE_COMMANDS = (
@@ -81,6 +95,23 @@ def _write_json(path: str, data: dict) -> None:
     os.replace(tmp, path)
 
 
+class Stalls:
+    """Where one loop could not run: of each gap between passes, the part beyond PASS_S, on the guest's
+    CLOCK_REALTIME (candump's clock)."""
+
+    def __init__(self) -> None:
+        self.gaps: list[list[float]] = []
+        self._last: float | None = None
+
+    def tick(self) -> float:
+        """Mark a pass of the loop; return the wall time of it."""
+        now = time.time()
+        if self._last is not None and now - self._last > PASS_S:
+            self.gaps.append([self._last + PASS_S, now])
+        self._last = now
+        return now
+
+
 def _sleep_until(deadline_s: float) -> None:
     delay = deadline_s - time.monotonic()
     if delay > 0:
@@ -93,8 +124,10 @@ def run_autopilot(args: argparse.Namespace, opened: OpenedBus) -> dict:
         if time.monotonic() - start_s > args.max_s:
             return {"outcome": f"no ready file {args.ready_file} after {args.max_s} s"}
         time.sleep(0.05)
-    link = CanLink(opened.bus, esc_count=ESC_COUNT, status_timeout_s=args.timeout_s,
+    link = CanLink(opened.bus, outputs=(), esc_count=ESC_COUNT, status_timeout_s=args.timeout_s,
                    node_offline_timeout_s=max(args.timeout_s, NODE_OFFLINE_TIMEOUT_S))
+    stalls = Stalls()
+    start_wall = stalls.tick()
     period_s = 1.0 / args.rate_hz
     start_s = time.monotonic()
     seen_status_s = [None] * ESC_COUNT
@@ -113,13 +146,14 @@ def run_autopilot(args: argparse.Namespace, opened: OpenedBus) -> dict:
                 observed_rpm[snap.esc_index].append(snap.rpm)
 
     while sent < args.steps:
+        wall = stalls.tick()
         now_s = time.monotonic()
         if now_s - start_s > args.max_s:
             outcome = f"gave up after {args.max_s} s: {zeros} zeros and {sent} pattern commands sent"
             break
         poll(now_s)
         if armed_after_s is None:
-            if now_s - start_s >= args.arm_after_s and link.all_alive(now_s):
+            if zeros >= MIN_ZEROS and now_s - start_s >= args.arm_after_s and link.all_alive(now_s):
                 armed_after_s = now_s - start_s
             else:
                 link.send_zero(now_s)
@@ -128,12 +162,13 @@ def run_autopilot(args: argparse.Namespace, opened: OpenedBus) -> dict:
             polls += 1
             lost = link.lost_escs(now_s)
             if lost:
-                lost_during_pattern.append([sent, round(now_s - start_s, 3), list(lost)])
+                lost_during_pattern.append([sent, round(now_s - start_s, 3), list(lost), wall])
             link.send_command(command_pattern(sent), now_s)
             sent += 1
         # A late loop (guest pauses) skips ahead instead of bursting to catch up.
         next_s = next_s + period_s if next_s + period_s > now_s else now_s + period_s
         _sleep_until(next_s)
+    end_wall = stalls.tick()
     end_s = time.monotonic()
     poll(end_s)
     escs = [
@@ -160,6 +195,9 @@ def run_autopilot(args: argparse.Namespace, opened: OpenedBus) -> dict:
         "pattern_sent": sent,
         "armed_after_s": armed_after_s,
         "pattern_duration_s": end_s - start_s - (armed_after_s or 0.0),
+        "start_wall": start_wall,
+        "end_wall": end_wall,
+        "stalls": stalls.gaps,
         "polls_during_pattern": polls,
         "lost_during_pattern": lost_during_pattern,
         "escs": escs,
@@ -197,11 +235,14 @@ def run_esc(args: argparse.Namespace, opened: OpenedBus) -> dict:
         command_timeout_s=args.timeout_s,
         on_raw_command=lambda message, now_s: received.append(list(message.values)),
     )
+    stalls = Stalls()
     if args.ready_file:
         open(args.ready_file, "w").close()
     start_s = clock[0]
+    start_wall = stalls.tick()
     outcome = "ok"
     while not os.path.exists(args.stop_file):
+        stalls.tick()
         now_s = clock[0] = time.monotonic()
         if now_s - start_s > args.max_s:
             outcome = f"no stop file after {args.max_s} s"
@@ -209,6 +250,7 @@ def run_esc(args: argparse.Namespace, opened: OpenedBus) -> dict:
         nodes.poll(now_s)
         nodes.publish(now_s)
         _sleep_until(now_s + args.loop_s)
+    end_wall = stalls.tick()
     end_s = time.monotonic()
     nodes.poll(end_s)  # the last RawCommands may have arrived with the stop file
     return {
@@ -221,9 +263,12 @@ def run_esc(args: argparse.Namespace, opened: OpenedBus) -> dict:
         "status_published": status_counts,
         "error_counts": [nodes.snapshot(i, end_s).error_count for i in range(ESC_COUNT)],
         "run_s": end_s - start_s,
-        "frames_sent": nodes.frames_sent,
-        "protocol_errors": nodes.protocol_errors,
-        "last_protocol_error": nodes.last_protocol_error,
+        "start_wall": start_wall,
+        "end_wall": end_wall,
+        "stalls": stalls.gaps,
+        "frames_sent": nodes.stats.frames_sent,
+        "protocol_errors": nodes.stats.protocol_errors,
+        "last_protocol_error": nodes.stats.last_protocol_error,
     }
 
 
@@ -245,12 +290,17 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _on_signal)
     signal.signal(signal.SIGINT, _on_signal)
     opened = open_bus_from_args(args)
+    if opened.config.interface == "socketcan":
+        # root in the guest: SO_RCVBUFFORCE goes past net.core.rmem_max, as candump -r does
+        opened.bus.socket.setsockopt(socket.SOL_SOCKET, SO_RCVBUFFORCE, SOCKET_BUFFER_BYTES)
     try:
         summary = (run_autopilot if args.role == "autopilot" else run_esc)(args, opened)
     except _Stop as ex:
         summary = {"outcome": f"stopped by {ex}"}
     finally:
         opened.close()
+    # the checkout whose code ran: the host checks it is its own (the guest sees the host's whole root)
+    summary["repo"] = os.path.dirname(os.path.dirname(os.path.abspath(canbus.__file__)))
     _write_json(args.summary, summary)
     return 0 if summary["outcome"] == "ok" else 2
 
