@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol, Union
+from typing import Protocol
 
 from protocols.dronecan_frames import (
     CanFrame,
@@ -69,7 +69,7 @@ ESC_COMMAND_TIMEOUT_S = 0.5
 
 BITRATE_BPS = 1_000_000
 
-Message = Union[RawCommand, EscStatus, NodeStatus, GetNodeInfoRequest, GetNodeInfoResponse]
+Message = RawCommand | EscStatus | NodeStatus | GetNodeInfoRequest | GetNodeInfoResponse
 
 
 def esc_node_id(esc_index: int) -> int:

@@ -40,7 +40,13 @@ from protocols.dronecan import (
 )
 from protocols.dronecan_frames import MAX_NODE_ID, CanFrame, DataType, Reassembler
 from protocols.dronecan_messages import (
-    NODE_STATUS, GetNodeInfoRequest, GetNodeInfoResponse, HardwareVersion, NodeHealth, NodeMode, NodeStatus,
+    NODE_STATUS,
+    GetNodeInfoRequest,
+    GetNodeInfoResponse,
+    HardwareVersion,
+    NodeHealth,
+    NodeMode,
+    NodeStatus,
     SoftwareVersion,
 )
 from protocols.errors import LinkError, ProtocolError

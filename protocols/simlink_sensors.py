@@ -27,8 +27,8 @@ A DVL reading is one datagram: DISTANCE_SENSOR, then VISION_POSITION_DELTA of th
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Optional, Sequence
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -92,8 +92,8 @@ class SensorEncoder:
         mav.seq = (mav.seq + 1) & 0xFF  # pack() leaves the sequence alone
         return data
 
-    def hil_sensor(self, *, imu: Optional[ImuSample] = None, mag: Optional[MagSample] = None,
-                   pressure: Optional[PressureSample] = None) -> bytes:
+    def hil_sensor(self, *, imu: ImuSample | None = None, mag: MagSample | None = None,
+                   pressure: PressureSample | None = None) -> bytes:
         """One HIL_SENSOR with the samples given (of one time), fields_updated saying which."""
         given = [s for s in (imu, mag, pressure) if s is not None]
         if not given:
@@ -156,7 +156,7 @@ class SensorEncoder:
 # ----------------------------------------------------------------------------- decoders
 
 
-def samples_from_hil_sensor(msg) -> tuple[Optional[ImuSample], Optional[MagSample], Optional[PressureSample]]:
+def samples_from_hil_sensor(msg) -> tuple[ImuSample | None, MagSample | None, PressureSample | None]:
     """The samples a HIL_SENSOR carries (None for a group its fields_updated leaves out)."""
     bits = int(msg.fields_updated)
     time_s = msg.time_usec * 1e-6

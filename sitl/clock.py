@@ -16,8 +16,8 @@ real time until a RawCommand arrives again.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from enum import Enum
-from typing import Callable
 
 
 class RealTimeClock:

@@ -33,8 +33,8 @@ import signal
 import socket
 import sys
 import time
+from collections.abc import Callable, Sequence
 from datetime import datetime
-from typing import Callable, Sequence
 
 from protocols.canbus import add_bus_arguments, bus_configs_from_args, open_bus
 from protocols.dronecan import ESC_COMMAND_TIMEOUT_S, ESC_STATUS_RATE_HZ
@@ -409,7 +409,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="start depth of the body origin (default 0)")
     p.add_argument("--home", type=home_argument, default=DEFAULT_HOME, metavar="LAT,LON,ALT[,HDG]",
                    help="where the vehicle starts, as ArduPilot SITL's --home: its heading is the start heading "
-                   "(default %s)" % DEFAULT_HOME.flag())
+                   f"(default {DEFAULT_HOME.flag()})")
     p.add_argument("--initial-pose", type=float, nargs=6, metavar=("N", "E", "D", "ROLL", "PITCH", "YAW"),
                    help="start position (m) and attitude (degrees); overrides --initial-depth")
     p.add_argument("--log", metavar="FILE", help="ground-truth log file (CSV, see sitl.truth_log)")

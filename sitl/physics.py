@@ -43,8 +43,9 @@ Current: constant in NED, the hydrodynamics act on the relative velocity
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol, Sequence
+from typing import Protocol
 
 from sitl.thrusters import DEFAULT_SUPPLY_RESISTANCE_OHM, ThrusterBank
 from uuv_autopilot.gnc.dynamics import make_rk4
@@ -124,7 +125,7 @@ class PlantParameters:
     hull_height_m: float
 
     @classmethod
-    def from_vehicle(cls, vehicle) -> "PlantParameters":
+    def from_vehicle(cls, vehicle) -> PlantParameters:
         return cls(Model.from_vehicle(vehicle), (1.0,) * len(vehicle.thrusters), float(vehicle.hull_height_m))
 
 

@@ -87,7 +87,7 @@ class SimLinkSender:
             self._closed = True
             self._sock.close()
 
-    def __enter__(self) -> "SimLinkSender":
+    def __enter__(self) -> SimLinkSender:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -27,8 +27,8 @@ thrust (its rotor stops at once) whatever its command. Pure: stdlib math only.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 #: Internal resistance of the shared battery (a 4S Li-ion pack as on a BlueROV2,
 #: some tens of milliohms); it makes the reported voltage sag under load.

@@ -102,7 +102,7 @@ def own_package(path: Path) -> str:
 _IN_PROGRESS: set[Path] = set()
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def forbidden_reach(path: Path) -> tuple[str, ...]:
     """Chains 'pkg.mod -> ... -> forbidden' reachable from a project file."""
     if path in _IN_PROGRESS:  # an import cycle: its members are checked on their own

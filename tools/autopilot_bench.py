@@ -30,8 +30,8 @@ from uuv_autopilot.can_link import CanLink
 from uuv_autopilot.clock import LockstepClock
 from uuv_autopilot.loop import Autopilot
 from uuv_autopilot.mavlink_gcs import GroundStation
-from uuv_autopilot.settings import VehicleContext, param_defs_for
 from uuv_autopilot.params import ParamStore
+from uuv_autopilot.settings import VehicleContext, param_defs_for
 from uuv_autopilot.sim_link import SimLinkReceiver
 from uuv_autopilot.targets import GuidedPositionTarget
 from uuv_autopilot.vehicles import load_vehicle

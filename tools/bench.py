@@ -39,8 +39,8 @@ import subprocess
 import sys
 import textwrap
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
-from typing import Callable, Optional
 
 
 @dataclass(frozen=True)
@@ -215,7 +215,7 @@ def can_figures(*, latency_samples: int = 400) -> list[Figure]:
     return out
 
 
-def _multicast_latency_us(group, samples, open_bus, BusConfig) -> Optional[tuple[float, float]]:
+def _multicast_latency_us(group, samples, open_bus, BusConfig) -> tuple[float, float] | None:
     from protocols.dronecan import raw_command_frames
 
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([os.getcwd()] + sys.path))
@@ -269,7 +269,7 @@ class _StackSession:
         self.bus = None
         self._decoder = None
 
-    def __enter__(self) -> "_StackSession":
+    def __enter__(self) -> _StackSession:
         from protocols.canbus import BusConfig, open_bus
         from protocols.dronecan import Decoder
         from tools.gcs_client import GcsClient

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Optional
 
 import numpy as np
 
@@ -26,8 +25,8 @@ class CycleMetrics:
     max_position_error_m: float
     rms_attitude_error_deg: float
     max_attitude_error_deg: float
-    max_abs_tau: Optional[float] = None
-    saturation_fraction: Optional[float] = None
+    max_abs_tau: float | None = None
+    saturation_fraction: float | None = None
 
 
 def rms(x: np.ndarray) -> float:
@@ -39,8 +38,8 @@ def peak(x: np.ndarray) -> float:
 
 
 def per_cycle(t: np.ndarray, pos_err_m: np.ndarray, ang_err_deg: np.ndarray, cycle_s: float, *,
-              origin_s: Optional[float] = None, tau: Optional[np.ndarray] = None,
-              saturated: Optional[np.ndarray] = None) -> tuple[CycleMetrics, ...]:
+              origin_s: float | None = None, tau: np.ndarray | None = None,
+              saturated: np.ndarray | None = None) -> tuple[CycleMetrics, ...]:
     """Metrics of every complete cycle of cycle_s from origin_s (default: the first time).
 
     tau (one row per sample) adds the largest |tau| of each cycle, saturated

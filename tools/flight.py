@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Callable, Optional, Sequence
 
 import numpy as np
 
@@ -33,7 +33,7 @@ class Flight:
     def __init__(self, tmp_path: Path, *, vehicle: str = "bluerov2_heavy", clock: str = "lockstep",
                  rate_hz: float = 100.0, plant_args: Sequence[str] = (), autopilot_args: Sequence[str] = (),
                  params: Sequence[tuple[str, float]] = (), record_can: bool = False,
-                 bus: Optional[BusChoice] = None, health_timeout_s: float = 60.0) -> None:
+                 bus: BusChoice | None = None, health_timeout_s: float = 60.0) -> None:
         self.gcs_port = free_udp_port()
         self.config = StackConfig(
             log_dir=Path(tmp_path) / "run", vehicle=vehicle, clock=clock, rate_hz=rate_hz,
@@ -42,10 +42,10 @@ class Flight:
             record_can=record_can,
         )
         self.stack = Stack(self.config)
-        self.gcs: Optional[GcsClient] = None
+        self.gcs: GcsClient | None = None
         self.health_timeout_s = health_timeout_s
 
-    def __enter__(self) -> "Flight":
+    def __enter__(self) -> Flight:
         try:
             self.gcs = GcsClient(f"udpin:127.0.0.1:{self.gcs_port}")
             self.stack.start()
@@ -78,7 +78,7 @@ class Flight:
         self.stack.poll_monitor(0.0)
 
     def run_until(self, t_sim_s: float, *, wall_timeout_s: float = 120.0,
-                  each: Optional[Callable[[], None]] = None, killed: Sequence[str] = ()) -> float:
+                  each: Callable[[], None] | None = None, killed: Sequence[str] = ()) -> float:
         """Serve the links until the plant's simulation time reaches t_sim_s.
 
         StackError if a child dies, except those named in killed (a fault the test caused).
@@ -133,5 +133,5 @@ class Flight:
 
     # -- logs
 
-    def truth(self, start: Optional[int] = None):
+    def truth(self, start: int | None = None):
         return read_truth_log(self.stack.truth_log_path(start))

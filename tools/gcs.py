@@ -17,7 +17,7 @@ import argparse
 import math
 import sys
 import time
-from typing import Optional, Sequence
+from collections.abc import Sequence
 
 from protocols.ardusub import Frame, Mode
 from protocols.errors import ConfigError, LinkError, UuvError
@@ -41,7 +41,7 @@ from uuv_autopilot.gnc.attitude import from_euler, normalize
 EXIT_OK, EXIT_REFUSED, EXIT_USAGE, EXIT_NO_VEHICLE = 0, 1, 2, 3
 
 
-def _fmt_vec(v: Optional[Sequence[float]], fmt: str = "{:7.2f}") -> str:
+def _fmt_vec(v: Sequence[float] | None, fmt: str = "{:7.2f}") -> str:
     return "-" if v is None else " ".join(fmt.format(x) for x in v)
 
 
@@ -92,7 +92,7 @@ def _cmd_mode(gcs: GcsClient, args) -> int:
     return code
 
 
-def _need_guided_armed(gcs: GcsClient, args) -> Optional[int]:
+def _need_guided_armed(gcs: GcsClient, args) -> int | None:
     hb = gcs.telemetry().heartbeat
     if args.guided and (hb.mode != Mode.GUIDED):
         code = _report_ack("mode GUIDED", gcs.set_mode(Mode.GUIDED))
@@ -348,7 +348,7 @@ _HANDLERS = {"arm": _cmd_arm, "disarm": _cmd_arm, "mode": _cmd_mode, "goto": _cm
              "param": _cmd_param, "watch": _cmd_watch, "run": _cmd_run}
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command == "mode":

@@ -32,13 +32,13 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any, Union
+from typing import Any
 
 from protocols.ardusub import Frame
 from protocols.errors import ConfigError
 from protocols.mission import DEG_E7, LOCAL_M_E4, LOCATION_COMMANDS, MissionCmd
-from uuv_autopilot.mission.items import Mission, MissionItem
 from uuv_autopilot.atomic_file import atomic_write
+from uuv_autopilot.mission.items import Mission, MissionItem
 
 WPL_HEADER = "QGC WPL 110"
 WPL_FIELDS = ("seq", "current", "frame", "command", "param1", "param2", "param3", "param4", "x", "y", "z",
@@ -49,7 +49,7 @@ PLAN_MISSION_VERSION = 2
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 MAV_TYPE_SUBMARINE = 12
 
-PathLike = Union[str, Path]
+PathLike = str | Path
 
 
 def _scale(command: int, frame: int) -> float:

@@ -30,7 +30,7 @@ import math
 import statistics
 import sys
 import time
-from typing import Optional, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -187,7 +187,7 @@ def _row(r: dict) -> str:
             f"{r['final_fraction_of_distance']:.2%} of {r['distance_m']:.0f} m |")
 
 
-def main(argv: Optional[list[str]] = None) -> int:
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--bench", action="store_true", help="only the cost per call")
     parser.add_argument("--survey", action="store_true", help="only the survey")

@@ -15,8 +15,8 @@ smooth profiles). Not a dynamics model: a test path for the estimator, with an e
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import Callable, Iterator, Sequence
 
 from sitl.sensors import TrueMotion
 from uuv_autopilot.gnc.attitude import quat_conj, quat_mul, rotate_inverse

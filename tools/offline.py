@@ -30,17 +30,18 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Callable, Optional, Protocol, Sequence
+from typing import Protocol
 
 import numpy as np
 
 from protocols.dronecan import command_from_int14, int14_from_thrust
 from sitl.thrusters import ThrusterBank
-from uuv_autopilot.gnc.controller import Controller, ControllerOutput, ControllerState
 from uuv_autopilot.controller_log import ControllerLogWriter
 from uuv_autopilot.gnc.adaptation import AdaptiveState
+from uuv_autopilot.gnc.controller import Controller, ControllerOutput, ControllerState
 from uuv_autopilot.gnc.dynamics import RigidBodyState, make_derivative, make_rk4
 from uuv_autopilot.gnc.model import Model
 from uuv_autopilot.gnc.reference_attitude import AngleAxisReference, AngleAxisReferenceState
@@ -131,7 +132,7 @@ def simulate(
     initial: RigidBodyState,
     actuation: Actuation = Actuation.IDEAL,
     thrusters: Sequence = (),
-    log: Optional[ControllerLogWriter] = None,
+    log: ControllerLogWriter | None = None,
     current_ned: tuple[float, float, float] = (0.0, 0.0, 0.0),
     failed: frozenset[int] = frozenset(),
 ) -> OfflineResult:
@@ -204,7 +205,7 @@ def simulate_continuous(
     reference: ContinuousReference,
     duration_s: float,
     initial: RigidBodyState,
-    log: Optional[ControllerLogWriter] = None,
+    log: ControllerLogWriter | None = None,
     current_ned: tuple[float, float, float] = (0.0, 0.0, 0.0),
 ) -> OfflineResult:
     """The continuous-time closed loop, one RK4 step of the joint (x, q, nu, theta^) per control period.

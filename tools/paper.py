@@ -35,21 +35,20 @@ import math
 import os
 import sys
 from dataclasses import dataclass
-from typing import Optional
 
 import numpy as np
 
-from uuv_autopilot.gnc.allocation import Allocator
-from uuv_autopilot.gnc.control import TrackingGains
-from uuv_autopilot.gnc.controller import AdaptationSettings, Controller, ControllerSettings
-from uuv_autopilot.controller_log import ControllerLogWriter
-from uuv_autopilot.gnc.dynamics import RigidBodyState
 from protocols.errors import UuvError
-from uuv_autopilot.gnc.lyapunov_w import WKind, WShape
-from uuv_autopilot.gnc.model import Model
 from tools.cycle_metrics import CycleMetrics, per_cycle
 from tools.offline import Actuation, OfflineResult, PaperReference, simulate, simulate_continuous
 from tools.square_wave import PAPER_AXIS, PAPER_PERIOD_S, paper_angle_target_rad, paper_position_target_m
+from uuv_autopilot.controller_log import ControllerLogWriter
+from uuv_autopilot.gnc.allocation import Allocator
+from uuv_autopilot.gnc.control import TrackingGains
+from uuv_autopilot.gnc.controller import AdaptationSettings, Controller, ControllerSettings
+from uuv_autopilot.gnc.dynamics import RigidBodyState
+from uuv_autopilot.gnc.lyapunov_w import WKind, WShape
+from uuv_autopilot.gnc.model import Model
 from uuv_autopilot.gnc.reference_attitude import AngleAxisReference
 from uuv_autopilot.gnc.reference_position import PositionReference
 from uuv_autopilot.gnc.regressor import ParameterGroup, Regressor
@@ -78,10 +77,10 @@ class PaperSettings:
     theta0_nominal: bool = False
     # True: the law inside the RK4 derivative (ideal actuation, one step); False: sampled, held over
     # each control period; None: continuous where it can be (ideal actuation, control step = RK4 step)
-    continuous: Optional[bool] = None
+    continuous: bool | None = None
     # the autopilot's controller from the vehicle's parameter defaults with these over them, instead of
     # the paper's law (w, p, groups, gamma and theta0_nominal are then the parameters' business)
-    autopilot_params: Optional[tuple[tuple[str, float], ...]] = None
+    autopilot_params: tuple[tuple[str, float], ...] | None = None
 
     def __post_init__(self) -> None:
         if self.autopilot_params is not None and (self.continuous or self.actuation is not Actuation.THRUSTERS):

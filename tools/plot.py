@@ -28,18 +28,18 @@ import json
 import math
 import os
 import sys
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
-from typing import Optional, Sequence
 
 import numpy as np
 
+from protocols.errors import ConfigError
 from sitl.truth_log import FORMAT as TRUTH_FORMAT
 from sitl.truth_log import TruthLog, read_truth_log
 from tools.cycle_metrics import CycleMetrics, peak, per_cycle, rms
 from tools.scenarios import ScenarioLog, is_scenario_log, read_scenario_log
 from uuv_autopilot.controller_log import MAGIC as CONTROLLER_MAGIC
 from uuv_autopilot.controller_log import ControllerLog, is_controller_log, read_log
-from protocols.errors import ConfigError
 
 KIND_CONTROLLER = "controller"
 KIND_TRUTH = "truth"
@@ -56,16 +56,16 @@ class Metrics:
     path: str
     samples: int
     duration_s: float
-    rms_position_error_m: Optional[float] = None
-    max_position_error_m: Optional[float] = None
-    rms_attitude_error_deg: Optional[float] = None
-    max_attitude_error_deg: Optional[float] = None
-    max_abs_tau: Optional[float] = None
-    saturation_fraction: Optional[float] = None
-    max_abs_thrust_n: Optional[float] = None
-    min_depth_m: Optional[float] = None
-    max_depth_m: Optional[float] = None
-    stalled_fraction: Optional[float] = None
+    rms_position_error_m: float | None = None
+    max_position_error_m: float | None = None
+    rms_attitude_error_deg: float | None = None
+    max_attitude_error_deg: float | None = None
+    max_abs_tau: float | None = None
+    saturation_fraction: float | None = None
+    max_abs_thrust_n: float | None = None
+    min_depth_m: float | None = None
+    max_depth_m: float | None = None
+    stalled_fraction: float | None = None
     cycles: tuple[CycleMetrics, ...] = ()
 
 
@@ -92,7 +92,7 @@ def log_kind(path: str | os.PathLike) -> str:
 # -- analysis ------------------------------------------------------------------------------------------------
 
 
-def _controller_metrics(log: ControllerLog, cycle_s: Optional[float]) -> Metrics:
+def _controller_metrics(log: ControllerLog, cycle_s: float | None) -> Metrics:
     t = log["time_s"]
     pe = np.sqrt(log["err_n_m"] ** 2 + log["err_e_m"] ** 2 + log["err_d_m"] ** 2)
     ae = np.degrees(log["err_angle_rad"])
@@ -127,7 +127,7 @@ def _min_or_nan(x: np.ndarray) -> float:
     return float(np.min(x)) if len(x) else math.nan
 
 
-def _scenario_metrics(log: ScenarioLog, cycle_s: Optional[float]) -> Metrics:
+def _scenario_metrics(log: ScenarioLog, cycle_s: float | None) -> Metrics:
     t = log["time_s"]
     pe, ae = log["err_pos_m"], log["err_angle_deg"]
     return Metrics(
@@ -138,7 +138,7 @@ def _scenario_metrics(log: ScenarioLog, cycle_s: Optional[float]) -> Metrics:
     )
 
 
-def analyse(path: str | os.PathLike, cycle_s: Optional[float] = None) -> Metrics:
+def analyse(path: str | os.PathLike, cycle_s: float | None = None) -> Metrics:
     """The metrics of any log (ConfigError for an unknown or broken file)."""
     path = os.fspath(path)
     kind = log_kind(path)
@@ -303,7 +303,7 @@ def _scenario_figures(plt, log: ScenarioLog, out_dir: str, stem: str) -> list[st
     return out
 
 
-def figures(path: str | os.PathLike, out_dir: Optional[str] = None) -> tuple[str, ...]:
+def figures(path: str | os.PathLike, out_dir: str | None = None) -> tuple[str, ...]:
     """Write the standard PNG figures of a log; returns their paths."""
     path = os.fspath(path)
     kind = log_kind(path)
@@ -325,7 +325,7 @@ def figures(path: str | os.PathLike, out_dir: Optional[str] = None) -> tuple[str
 # -- command line --------------------------------------------------------------------------------------------
 
 
-def _fmt(value: Optional[float], spec: str) -> str:
+def _fmt(value: float | None, spec: str) -> str:
     return "-" if value is None or not math.isfinite(value) else format(value, spec)
 
 
@@ -367,7 +367,7 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.cycle is not None and (not math.isfinite(args.cycle) or args.cycle <= 0.0):
         print(f"error: --cycle must be a number of seconds > 0, got {args.cycle}", file=sys.stderr)

@@ -44,9 +44,9 @@ current effects and for a disturbance still being learned.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional, Sequence
 
 import numpy as np
 
@@ -74,9 +74,9 @@ class Move:
     """One target: a position (with a yaw, or keeping the attitude), or an attitude where the vehicle is."""
 
     name: str
-    position_ned_m: Optional[Vec3] = None
-    yaw_deg: Optional[float] = None
-    q: Optional[Quat] = None
+    position_ned_m: Vec3 | None = None
+    yaw_deg: float | None = None
+    q: Quat | None = None
 
 
 MOVES = (
@@ -107,7 +107,7 @@ CASES = (
 class MoveResult:
     case: str
     move: str
-    reached_s: Optional[float]  # time from the move's start to within tolerance for good; None: never
+    reached_s: float | None  # time from the move's start to within tolerance for good; None: never
     hold_position_m: float  # worst position error over the hold window
     hold_angle_deg: float  # worst attitude error over the hold window
     saturated_share: float  # fraction of the move's control periods the allocator saturated

@@ -75,16 +75,17 @@ import inspect
 import math
 import os
 import time
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Callable, Mapping, Optional, Sequence, TextIO
+from typing import TextIO
 
 import numpy as np
 
 from protocols.ardusub import Frame, Mode, MsgId, local_frame_position, local_frame_vector
-from uuv_autopilot.gnc.attitude import error_angle, error_quaternion, from_axis_angle, from_euler, quat_mul, to_euler
-from uuv_autopilot.csv_log import read_commented_csv, starts_with
 from protocols.errors import UuvError
 from tools.square_wave import PAPER_AXIS, PAPER_PERIOD_S, paper_angle_target_rad, paper_position_target_m
+from uuv_autopilot.csv_log import read_commented_csv, starts_with
+from uuv_autopilot.gnc.attitude import error_angle, error_quaternion, from_axis_angle, from_euler, quat_mul, to_euler
 from uuv_autopilot.gnc.reference_attitude import AngleAxisReference
 from uuv_autopilot.gnc.reference_position import PositionReference, PositionTarget
 
@@ -123,7 +124,7 @@ class Scenario:
     sample: Callable[[float], TrajectorySample]
     position_tolerance_m: float = 0.3
     attitude_tolerance_deg: float = 5.0
-    cycle_s: Optional[float] = None
+    cycle_s: float | None = None
     options: tuple[tuple[str, str], ...] = ()
     parameters: tuple[tuple[str, float], ...] = ()  # set on the vehicle before the run (e.g. lifted limits)
 
@@ -222,7 +223,7 @@ STEP_AXES = ("north", "east", "down", "yaw", "roll", "pitch")
 
 
 def steps(*, rate_hz: float = 10.0, hold_s: float = 10.0, step_m: float = 2.0, step_deg: float = 30.0,
-          duration_s: Optional[float] = None) -> Scenario:
+          duration_s: float | None = None) -> Scenario:
     """A step out and back in each axis (north, east, down, yaw, roll, pitch), each held hold_s."""
     rate_hz = _check_positive("rate_hz", rate_hz)
     hold_s = _check_positive("hold_s", hold_s)
@@ -264,7 +265,7 @@ def quintic(tau: float) -> tuple[float, float, float]:
 
 
 def roll180(*, rate_hz: float = 10.0, settle_s: float = 2.0, ramp_s: float = 12.0, hold_s: float = 10.0,
-            duration_s: Optional[float] = None) -> Scenario:
+            duration_s: float | None = None) -> Scenario:
     """Roll 0 -> 180 deg (upside down) about the body x axis in ramp_s, hold hold_s, roll back, hold hold_s."""
     rate_hz = _check_positive("rate_hz", rate_hz)
     ramp_s = _check_positive("ramp_s", ramp_s)
@@ -332,7 +333,7 @@ def _lawnmower_path(leg_m: float, spacing_m: float, legs: int) -> tuple[float, C
 
 def lawnmower(*, rate_hz: float = 10.0, leg_m: float = 20.0, spacing_m: float = 4.0, legs: int = 4,
               speed_ms: float = 0.5, ramp_s: float = 4.0, hold_s: float = 5.0,
-              duration_s: Optional[float] = None) -> Scenario:
+              duration_s: float | None = None) -> Scenario:
     """Survey at constant depth: legs legs of leg_m, spaced spacing_m to the right, half-circle turns."""
     rate_hz = _check_positive("rate_hz", rate_hz)
     speed = _check_positive("speed_ms", speed_ms)
@@ -398,7 +399,7 @@ def _convert(name: str, text: str, default: object) -> object:
         raise ValueError(f"option {name}={text!r}: expected {shape}") from None
 
 
-def build(name: str, rate_hz: Optional[float] = None, duration_s: Optional[float] = None,
+def build(name: str, rate_hz: float | None = None, duration_s: float | None = None,
           options: Sequence[str] = ()) -> Scenario:
     """A scenario by name with KEY=VALUE options (strings, as on the command line)."""
     factory = SCENARIOS.get(name)
@@ -475,7 +476,7 @@ class RunResult:
     rms_attitude_error_deg: float
     max_attitude_error_deg: float
     start: StartPose
-    csv_path: Optional[str]
+    csv_path: str | None
     reason: str = ""  # why it stopped early (empty when completed)
     statustexts: tuple[str, ...] = ()  # every STATUSTEXT the vehicle sent during the run
 
@@ -493,7 +494,7 @@ CSV_COLUMNS = (
 class _CsvLog:
     def __init__(self, path: str, metadata: Sequence[tuple[str, str]]) -> None:
         self.path = path
-        self._file: Optional[TextIO] = open(path, "w", newline="", encoding="utf-8")
+        self._file: TextIO | None = open(path, "w", newline="", encoding="utf-8")
         self._file.write(MAGIC + "\n")
         for key, value in metadata:
             self._file.write(f"# {key}: {value}\n")
@@ -508,7 +509,7 @@ class _CsvLog:
             self._file = None
 
 
-def _send(gcs, sp: TrajectorySample, sample_time_s: Optional[float] = None) -> None:
+def _send(gcs, sp: TrajectorySample, sample_time_s: float | None = None) -> None:
     """One tick's targets, stamped with the vehicle time they are samples of (default: the latest seen)."""
     gcs.send_position_target(sp.position_m, velocity_ned_ms=sp.velocity_ms, accel_ned_mss=sp.accel_ms2,
                              sample_time_s=sample_time_s)
@@ -521,7 +522,7 @@ def _ensure(what: str, ack) -> None:
 
 
 def prepare(gcs, *, arm: bool = True, telemetry_hz: float = 20.0, parameters: Sequence[tuple[str, float]] = (),
-            progress: Optional[Callable[[str], None]] = None) -> None:
+            progress: Callable[[str], None] | None = None) -> None:
     """Parameters set, telemetry at telemetry_hz, in GUIDED and armed (unless arm is False: then it must be)."""
     say = progress or (lambda line: None)
     for name, value in parameters:
@@ -548,9 +549,9 @@ def prepare(gcs, *, arm: bool = True, telemetry_hz: float = 20.0, parameters: Se
             raise ScenarioError("arm was accepted but no heartbeat showed the vehicle armed within 5 s")
 
 
-def run(gcs, scenario: Scenario, *, depth_m: Optional[float] = 3.0, csv_path: Optional[str] = None,
+def run(gcs, scenario: Scenario, *, depth_m: float | None = 3.0, csv_path: str | None = None,
         arm: bool = True, set_parameters: bool = True, prepare_timeout_s: float = 60.0, settle_s: float = 1.0,
-        telemetry_hz: Optional[float] = None, progress: Optional[Callable[[str], None]] = None) -> RunResult:
+        telemetry_hz: float | None = None, progress: Callable[[str], None] | None = None) -> RunResult:
     """Fly scenario on the vehicle behind gcs (a tools.gcs_client.GcsClient that has heard its heartbeat).
 
     depth_m is the start depth (None: where the vehicle is). The scenario's
@@ -571,7 +572,7 @@ def run(gcs, scenario: Scenario, *, depth_m: Optional[float] = 3.0, csv_path: Op
     say(f"{scenario.name}: to the start pose NED {first.position_m[0]:.2f} {first.position_m[1]:.2f} "
         f"{first.position_m[2]:.2f} m, heading {math.degrees(start.yaw_rad):.1f} deg")
     t_begin = gcs.vehicle_time_s
-    settled_since: Optional[float] = None
+    settled_since: float | None = None
     while True:
         _send(gcs, first)
         vt = gcs.wait_vehicle_time(gcs.vehicle_time_s + 1.0 / rate)

@@ -47,10 +47,10 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from datetime import datetime
 from pathlib import Path
-from typing import Optional, Sequence
 
 import numpy as np
 
@@ -102,8 +102,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mission", metavar="FILE",
                    help="autopilot mission file to keep across runs (default: a fresh one in the log folder)")
     p.add_argument("--home", type=home_argument, default=DEFAULT_HOME, metavar="LAT,LON,ALT[,HDG]",
-                   help="where the vehicle starts, as ArduPilot SITL's --home (default %s: the Trondheimsfjord "
-                   "off Munkholmen, sea level, heading north)" % DEFAULT_HOME.flag())
+                   help=f"where the vehicle starts, as ArduPilot SITL's --home (default {DEFAULT_HOME.flag()}: the Trondheimsfjord "
+                   "off Munkholmen, sea level, heading north)")
     p.add_argument("--gcs-port", type=int, default=14550, metavar="PORT",
                    help="UDP port on 127.0.0.1 the autopilot sends to for your ground station (default 14550)")
     p.add_argument("--sim-port", type=int, default=0, metavar="PORT",
@@ -380,7 +380,7 @@ class _ScenarioThread(threading.Thread):
         self.depth_m = depth_m
         self.csv_path = csv_path
         self.result = None
-        self.error: Optional[BaseException] = None
+        self.error: BaseException | None = None
         self.lines: list[str] = []
         self._lock = threading.Lock()
 
@@ -535,7 +535,7 @@ def _finish_scenario(stack: Stack, worker: _ScenarioThread, scenario, rate_hz: f
     return 0
 
 
-def main(argv: Optional[Sequence[str]] = None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     os.environ.setdefault("MAVLINK20", "1")
     try:

@@ -27,7 +27,7 @@ n_d        the paper's rotation axis [1 1 1]/√3  -      NED
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 PAPER_PERIOD_S = 20.0
 PAPER_POSITION_HIGH_M = 5.0

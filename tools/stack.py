@@ -51,9 +51,9 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Optional, Sequence
 
 from protocols.ardusub import Sensor
 from protocols.canbus import MULTICAST_GROUP, VCAN_CHANNEL, vcan_present
@@ -93,10 +93,10 @@ class BusChoice:
 
     interface: str
     channel: str
-    port: Optional[int] = None
+    port: int | None = None
 
     @classmethod
-    def parse(cls, text: str = "auto", *, port: Optional[int] = None) -> "BusChoice":
+    def parse(cls, text: str = "auto", *, port: int | None = None) -> BusChoice:
         """auto | vcan0 | udp_multicast | udp_multicast:GROUP | socketcan:CHANNEL | INTERFACE:CHANNEL.
 
         auto is socketcan on vcan0 when /sys/class/net/vcan0 exists, else
@@ -144,17 +144,17 @@ class StackConfig:
     vehicle: str = "bluerov2_heavy"
     clock: str = "lockstep"
     rate_hz: float = 100.0
-    physics_rate_hz: Optional[float] = None
-    bus: Optional[BusChoice] = None  # None: BusChoice.parse("auto")
+    physics_rate_hz: float | None = None
+    bus: BusChoice | None = None  # None: BusChoice.parse("auto")
     sim_port: int = 0
     gcs_links: tuple[str, ...] = (DEFAULT_GCS_LINK,)
     monitor_port: int = 0
-    params_path: Optional[Path] = None
-    mission_path: Optional[Path] = None
+    params_path: Path | None = None
+    mission_path: Path | None = None
     home: HomeLocation = DEFAULT_HOME  # both processes start here (the autopilot's origin, the plant's heading)
     seed: int = 0
-    duration_s: Optional[float] = None
-    max_speed: Optional[float] = None  # lockstep: at most this many times real time (None: as fast as it goes)
+    duration_s: float | None = None
+    max_speed: float | None = None  # lockstep: at most this many times real time (None: as fast as it goes)
     plant_args: tuple[str, ...] = ()
     autopilot_args: tuple[str, ...] = ()
     record_can: bool = False
@@ -207,16 +207,16 @@ class StackStatus:
     """What the monitor link last heard; None where nothing was heard yet."""
 
     wall_s: float  # since the stack started
-    sim_time_s: Optional[float]  # the running plant's, from its truth log
-    real_time_factor: Optional[float]  # simulated s per wall s since the previous status() (or the start)
-    mode: Optional[str]
-    armed: Optional[bool]
+    sim_time_s: float | None  # the running plant's, from its truth log
+    real_time_factor: float | None  # simulated s per wall s since the previous status() (or the start)
+    mode: str | None
+    armed: bool | None
     healthy: bool
-    position_ned_m: Optional[tuple[float, float, float]]
-    euler_deg: Optional[tuple[float, float, float]]
-    tracking_error_m: Optional[float]
-    attitude_error_deg: Optional[float]
-    loop_hz: Optional[float]
+    position_ned_m: tuple[float, float, float] | None
+    euler_deg: tuple[float, float, float] | None
+    tracking_error_m: float | None
+    attitude_error_deg: float | None
+    loop_hz: float | None
 
     def line(self) -> str:
         """The one-line status uuv-sim prints."""
@@ -259,7 +259,7 @@ def last_lines(path: Path, n: int = STDERR_TAIL_LINES, *, skip_prefix: str = "uu
     return tuple(lines[-n:])
 
 
-def last_truth_time_s(path: Path) -> Optional[float]:
+def last_truth_time_s(path: Path) -> float | None:
     """time_s of the last complete row of a truth log being written (None before the first row)."""
     try:
         with open(path, "rb") as f:
@@ -298,7 +298,7 @@ class _Child:
     def pid(self) -> int:
         return self.proc.pid
 
-    def poll(self) -> Optional[int]:
+    def poll(self) -> int | None:
         return self.proc.poll()
 
     def exit(self) -> ProcessExit:
@@ -340,12 +340,12 @@ class Stack:
             sim_port=config.sim_port or free_udp_port(),
             monitor_port=config.monitor_port or free_udp_port(),
         )
-        self.plant: Optional[_Child] = None
-        self.autopilot: Optional[_Child] = None
+        self.plant: _Child | None = None
+        self.autopilot: _Child | None = None
         self.monitor = None  # tools.gcs_client.VehicleConnection, opened by start()
         self.plant_starts = 0
-        self.started_wall_s: Optional[float] = None
-        self._rtf_mark: tuple[float, Optional[float]] = (0.0, None)
+        self.started_wall_s: float | None = None
+        self._rtf_mark: tuple[float, float | None] = (0.0, None)
 
     # -- paths and command lines
 
@@ -353,7 +353,7 @@ class Stack:
     def log_dir(self) -> Path:
         return self.config.log_dir
 
-    def truth_log_path(self, start: Optional[int] = None) -> Path:
+    def truth_log_path(self, start: int | None = None) -> Path:
         """The plant's truth log of its start-th start (1 = first; default the latest)."""
         k = self.plant_starts if start is None else start
         return self.log_dir / ("truth.csv" if k <= 1 else f"truth-{k}.csv")
@@ -464,7 +464,7 @@ class Stack:
         return self._kill(self.autopilot, sig)
 
     @staticmethod
-    def _kill(child: Optional[_Child], sig: int) -> ProcessExit:
+    def _kill(child: _Child | None, sig: int) -> ProcessExit:
         if child is None:
             raise StackError("the stack was not started")
         child.signal(sig)
@@ -474,7 +474,7 @@ class Stack:
     def children(self) -> tuple[_Child, ...]:
         return tuple(c for c in (self.autopilot, self.plant) if c is not None)
 
-    def check(self) -> Optional[ProcessExit]:
+    def check(self) -> ProcessExit | None:
         """The first child found exited (None while both run)."""
         for child in self.children():
             if child.poll() is not None:
@@ -564,7 +564,7 @@ class Stack:
                 self.monitor.close()
         return tuple(exits)
 
-    def __enter__(self) -> "Stack":
+    def __enter__(self) -> Stack:
         self.start()
         return self
 

@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Iterable, Optional
 
 _PROBE = """
 import signal, sys, time
@@ -75,9 +75,9 @@ class StallProbe:
         self.threshold_s = threshold_s
         self.max_s = max_s
         self.stalls: tuple[Stall, ...] = ()
-        self._proc: Optional[subprocess.Popen] = None
+        self._proc: subprocess.Popen | None = None
 
-    def __enter__(self) -> "StallProbe":
+    def __enter__(self) -> StallProbe:
         self._proc = subprocess.Popen(
             [sys.executable, "-c", _PROBE, repr(self.threshold_s), repr(self.max_s)],
             stdout=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True,

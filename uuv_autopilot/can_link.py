@@ -34,7 +34,14 @@ from protocols.dronecan import (
     raw_command_frames,
 )
 from protocols.dronecan_messages import (
-    RAW_COMMAND, RAW_COMMAND_MAX_VALUES, EscStatus, HardwareVersion, NodeHealth, NodeMode, NodeStatus, SoftwareVersion,
+    RAW_COMMAND,
+    RAW_COMMAND_MAX_VALUES,
+    EscStatus,
+    HardwareVersion,
+    NodeHealth,
+    NodeMode,
+    NodeStatus,
+    SoftwareVersion,
 )
 from protocols.dronecan_node import DroneCanNode, Inbound, NodeIdentity
 from uuv_autopilot.escs import EscLinkState, EscSnapshot

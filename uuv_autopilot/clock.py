@@ -23,7 +23,7 @@ tests step it.
 from __future__ import annotations
 
 import enum
-from typing import Callable, Optional
+from collections.abc import Callable
 
 RATE_WINDOW_S = 1.0
 
@@ -135,9 +135,9 @@ class LockstepClock:
     lockstep = True
 
     def __init__(self, *, now: Callable[[], float]) -> None:
-        self._time_usec: Optional[int] = None
-        self._reset_counter: Optional[int] = None
-        self.period_s: Optional[float] = None  # the last time step between two ODOMETRY
+        self._time_usec: int | None = None
+        self._reset_counter: int | None = None
+        self.period_s: float | None = None  # the last time step between two ODOMETRY
         self.ticks = 0
         self.repeats = 0
         self.restarts = 0

@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Optional, Union
 
 from protocols.ardusub import (
     FORCE_ARM_MAGIC,
@@ -71,10 +70,10 @@ HOME_MAX_DISTANCE_M = 50_000.0  # AP_AHRS::set_home refuses a home this far from
 class ArmingInputs:
     """What the pre-arm checks look at."""
 
-    state_age_s: Optional[float]  # age of the last ODOMETRY, None = never
+    state_age_s: float | None  # age of the last ODOMETRY, None = never
     state_timeout_s: float  # UUV_SIM_TIMEOUT
     esc_alive: tuple[bool, ...]
-    params_problem: Optional[str]  # why the parameters cannot make a controller, None = fine
+    params_problem: str | None  # why the parameters cannot make a controller, None = fine
     arming_check: int  # ARMING_CHECK bitmask
 
 
@@ -83,10 +82,10 @@ class CommandContext:
     armed: bool
     mode: Mode
     arming: ArmingInputs
-    pose: Optional[Pose]  # None while the state is stale
+    pose: Pose | None  # None while the state is stale
     limits: TargetLimits
-    origin: Optional[GlobalOrigin]
-    home_alt_m: Optional[float]
+    origin: GlobalOrigin | None
+    home_alt_m: float | None
 
 
 @dataclass(frozen=True)
@@ -138,11 +137,13 @@ class MissionCurrentAction:
 
 @dataclass(frozen=True)
 class MissionStartAction:
-    first_seq: Optional[int]  # None: where the mission stands
+    first_seq: int | None  # None: where the mission stands
 
 
-Action = Union[ArmAction, DisarmAction, ModeAction, IntervalAction, GetIntervalAction, SendMessageAction,
-               RepositionAction, SetHomeAction, MissionCurrentAction, MissionStartAction]
+Action = (
+    ArmAction | DisarmAction | ModeAction | IntervalAction | GetIntervalAction | SendMessageAction |
+    RepositionAction | SetHomeAction | MissionCurrentAction | MissionStartAction
+)
 
 
 @dataclass(frozen=True)
@@ -150,7 +151,7 @@ class CommandOutcome:
     command: int  # the id the COMMAND_ACK carries
     result: Result
     texts: tuple[tuple[Severity, str], ...] = ()
-    action: Optional[Action] = None
+    action: Action | None = None
 
 
 def _refuse(command: int, result: Result, text: str, severity: Severity = Severity.WARNING) -> CommandOutcome:
@@ -162,7 +163,7 @@ def _checks_enabled(mask: int, bit: ArmingCheck) -> bool:
     return bool(mask & ArmingCheck.ALL) or bool(mask & bit)
 
 
-def prearm_failure(a: ArmingInputs) -> Optional[str]:
+def prearm_failure(a: ArmingInputs) -> str | None:
     """The first failed pre-arm check as 'PreArm: ...' (ArduPilot's wording), None if all pass."""
     if _checks_enabled(a.arming_check, ArmingCheck.INS):
         if a.state_age_s is None:
@@ -197,7 +198,7 @@ def handle_set_mode(msg: SetMode, ctx: CommandContext) -> CommandOutcome:
     return mode_change(msg.custom_mode, ctx, MsgId.SET_MODE)
 
 
-def _int_param(value: float) -> Optional[int]:
+def _int_param(value: float) -> int | None:
     if not math.isfinite(value) or value != int(value):
         return None
     return int(value)
@@ -223,7 +224,7 @@ def _arm_disarm(command: int, p: tuple[float, ...], ctx: CommandContext) -> Comm
     return _refuse(command, Result.DENIED, "ARM_DISARM param1 must be 1 (arm) or 0")
 
 
-def _common(command: int, p: tuple[float, ...], ctx: CommandContext) -> Optional[CommandOutcome]:
+def _common(command: int, p: tuple[float, ...], ctx: CommandContext) -> CommandOutcome | None:
     """Commands that mean the same as COMMAND_LONG and COMMAND_INT; None if not one of them."""
     if command == Cmd.COMPONENT_ARM_DISARM:
         return _arm_disarm(command, p, ctx)
@@ -302,7 +303,7 @@ def _reposition(cmd: CommandInt, ctx: CommandContext) -> CommandOutcome:
     return CommandOutcome(command, Result.ACCEPTED, action=RepositionAction(target, switch))
 
 
-def handle_command(cmd: Union[CommandLong, CommandInt], ctx: CommandContext) -> CommandOutcome:
+def handle_command(cmd: CommandLong | CommandInt, ctx: CommandContext) -> CommandOutcome:
     """The outcome of one COMMAND_LONG or COMMAND_INT addressed to us."""
     if isinstance(cmd, CommandInt):
         if cmd.command == Cmd.DO_REPOSITION:

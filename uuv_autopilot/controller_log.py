@@ -27,8 +27,9 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Mapping, Optional, Sequence, TextIO
+from typing import TextIO
 
 import numpy as np
 
@@ -63,7 +64,7 @@ class ControllerLogWriter:
         self._extra = tuple(extra)
         self._n_thrusters = n_thrusters
         self._theta_names = tuple(theta_names)
-        self._file: Optional[TextIO] = open(self.path, "w", newline="", encoding="utf-8")
+        self._file: TextIO | None = open(self.path, "w", newline="", encoding="utf-8")
         self._file.write(MAGIC + "\n")
         for key, value in (metadata or {}).items():
             self._file.write(f"# {key}: {value}\n")
@@ -98,7 +99,7 @@ class ControllerLogWriter:
             self._file.close()
             self._file = None
 
-    def __enter__(self) -> "ControllerLogWriter":
+    def __enter__(self) -> ControllerLogWriter:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -32,7 +32,6 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
-from typing import Optional
 
 from protocols.ardusub import FsGcsAction, FsPilotAction, Mode, Severity
 
@@ -71,11 +70,11 @@ class FailsafeInputs:
     armed: bool
     mode: Mode
     pilot_mode: bool  # the mode takes MANUAL_CONTROL
-    last_state_s: Optional[float]  # last ODOMETRY received
+    last_state_s: float | None  # last ODOMETRY received
     esc_alive: tuple[bool, ...]  # per ESC index (CanLink)
-    last_gcs_heartbeat_s: Optional[float]  # last HEARTBEAT from SYSID_MYGCS
-    last_pilot_s: Optional[float]  # later of last MANUAL_CONTROL, arming, mode entry
-    last_target_s: Optional[float]  # last accepted GUIDED target since entering GUIDED
+    last_gcs_heartbeat_s: float | None  # last HEARTBEAT from SYSID_MYGCS
+    last_pilot_s: float | None  # later of last MANUAL_CONTROL, arming, mode entry
+    last_target_s: float | None  # last accepted GUIDED target since entering GUIDED
 
 
 @dataclass(frozen=True)
@@ -89,7 +88,7 @@ class FailsafeDecision:
     active: frozenset[Failsafe]
     zero_thrust: bool  # do not control: send zeros
     disarm: bool  # disarm now
-    set_mode: Optional[Mode]  # switch to this mode now
+    set_mode: Mode | None  # switch to this mode now
     hold_target: bool  # GUIDED: hold the last target (once, at the trigger)
     pilot_neutral: bool  # ignore the sticks: centred
     failed_escs: frozenset[int]  # thrusters the allocator must leave out
@@ -110,7 +109,7 @@ class FailsafeMonitor:
         self._ever_alive: set[int] = set()
         self._lost: frozenset[int] = frozenset()
         self._gcs_triggered = False
-        self._gcs_warned_s: Optional[float] = None
+        self._gcs_warned_s: float | None = None
         self._pilot_triggered = False
         self._target_lost = False
         self.trigger_counts = {f: 0 for f in Failsafe}

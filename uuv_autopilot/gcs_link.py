@@ -34,9 +34,10 @@ import ipaddress
 import socket
 import struct
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -66,7 +67,7 @@ class LinkSpec:
     port: int
 
     @staticmethod
-    def parse(text: str) -> "LinkSpec":
+    def parse(text: str) -> LinkSpec:
         mode, _, rest = text.partition(":")
         host, _, port_text = rest.rpartition(":")
         if mode == "udp":

@@ -8,7 +8,8 @@ calls is here.
 
 from __future__ import annotations
 
-from typing import Callable, Optional, Protocol, Sequence
+from collections.abc import Callable, Sequence
+from typing import Protocol
 
 from protocols.ardusub import Severity
 from protocols.simlink import SimState
@@ -78,7 +79,7 @@ class ThrusterBus(Protocol):
 
     def lost_escs(self, now_s: float) -> tuple[int, ...]: ...
 
-    def close(self, now_s: Optional[float] = None) -> None: ...
+    def close(self, now_s: float | None = None) -> None: ...
 
 
 class RateMeter(Protocol):

@@ -78,8 +78,8 @@ import dataclasses
 import logging
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable, Optional, Union
 
 from protocols.ardusub import MAV_TYPE_GCS, Mode, MsgId, Result, Severity
 from protocols.simlink import SimState
@@ -159,7 +159,7 @@ class Task:
     """One row of the scheduler table: when it runs, its time budget, what it does."""
 
     name: str
-    rate: Union[str, float]  # CONTROL, EVERY_PASS or a rate in Hz (wall clock)
+    rate: str | float  # CONTROL, EVERY_PASS or a rate in Hz (wall clock)
     budget_us: int
     run: Callable[[], None]
 
@@ -181,10 +181,10 @@ class TaskStats:
 class Tick:
     """What the control tasks of one tick hand each other (module docstring); IDLE while not controlling."""
 
-    pose: Optional[Pose] = None  # the fresh state of this tick, None when there is none
-    command: Optional[ModeCommand] = None  # the mode's answer: control runs when there is one
-    output: Optional[ControllerOutput] = None
-    reference: Optional[ControllerState] = None  # the reference the output tracked
+    pose: Pose | None = None  # the fresh state of this tick, None when there is none
+    command: ModeCommand | None = None  # the mode's answer: control runs when there is one
+    output: ControllerOutput | None = None
+    reference: ControllerState | None = None  # the reference the output tracked
     repeat: bool = False  # lockstep: the plant re-sent the last time; answered with the last RawCommand
 
 
@@ -206,15 +206,15 @@ class Autopilot:
         gcs: GcsLinks,
         sim: SimLink,
         can: ThrusterBus,
-        clock: Union[WallClock, LockstepClock],
+        clock: WallClock | LockstepClock,
         rate_hz: float,
         wall: Callable[[], float] = time.monotonic,
         unix: Callable[[], float] = time.time,
         perf: Callable[[], float] = time.perf_counter,
-        controller_log: Optional[ControllerLog] = None,
-        status_sink: Optional[Callable[[str], None]] = None,
-        missions: Optional[MissionService] = None,
-        origin: Optional[GlobalOrigin] = None,
+        controller_log: ControllerLog | None = None,
+        status_sink: Callable[[str], None] | None = None,
+        missions: MissionService | None = None,
+        origin: GlobalOrigin | None = None,
     ) -> None:
         self.vehicle_context = vehicle
         self.params = params
@@ -238,7 +238,7 @@ class Autopilot:
 
         snap = params.snapshot()
         self.settings: AutopilotSettings = autopilot_settings(snap, vehicle)
-        self.params_problem: Optional[str] = None
+        self.params_problem: str | None = None
         self.controller = build_controller(snap, vehicle, self.dt_s)
         self.cstate: ControllerState = self.controller.initial_state(position_m=(0.0, 0.0, 0.0), q=(1.0, 0.0, 0.0, 0.0))
         self.failsafes = FailsafeMonitor(self.settings.failsafe)
@@ -250,21 +250,21 @@ class Autopilot:
         self._mode_entered = False  # mode.enter(pose) ran since the mode was made (or the vehicle re-armed)
         self._restart_references = False  # arming kept a GUIDED target: re-hold the references at the next tick
         self.mode_entered_wall_s = self.boot_wall_s
-        self.armed_wall_s: Optional[float] = None
+        self.armed_wall_s: float | None = None
 
-        self.state: Optional[SimState] = None
-        self.state_wall_s: Optional[float] = None
-        self._tick_state: Optional[SimState] = None
+        self.state: SimState | None = None
+        self.state_wall_s: float | None = None
+        self._tick_state: SimState | None = None
         self.tick = IDLE
         self.pilot = PilotInput()
-        self.pilot_wall_s: Optional[float] = None
-        self.gcs_heartbeat_wall_s: Optional[float] = None
-        self.target_wall_s: Optional[float] = None
-        self.origin: Optional[GlobalOrigin] = origin  # the local frame's origin (EKF origin), home at start
+        self.pilot_wall_s: float | None = None
+        self.gcs_heartbeat_wall_s: float | None = None
+        self.target_wall_s: float | None = None
+        self.origin: GlobalOrigin | None = origin  # the local frame's origin (EKF origin), home at start
         self.home_ned_m = HOME_NED_M
         self.missions = missions if missions is not None else MissionService(MissionStore())
-        self._mission_current_sent: Optional[CurrentOut] = None
-        self.decision: Optional[FailsafeDecision] = None
+        self._mission_current_sent: CurrentOut | None = None
+        self.decision: FailsafeDecision | None = None
         self.failed: frozenset[int] = frozenset()
         self.rawcommands_sent = 0
         self.errors = 0
@@ -434,7 +434,7 @@ class Autopilot:
             and now_wall - self.state_wall_s <= self.settings.failsafe.state_timeout_s
         )
 
-    def pose(self) -> Optional[Pose]:
+    def pose(self) -> Pose | None:
         # freshness at the start of this pass, so that every task of one pass sees the same answer: judged
         # at each call, the state could age out between the control task and the log task of one tick
         s = self.state
@@ -593,7 +593,7 @@ class Autopilot:
         self.pilot = PilotInput(msg.forward or 0.0, msg.lateral or 0.0, msg.throttle or 0.0, msg.yaw or 0.0)
         self.pilot_wall_s = now
 
-    def _on_command(self, msg: Union[CommandLong, CommandInt], now: float) -> None:
+    def _on_command(self, msg: CommandLong | CommandInt, now: float) -> None:
         self._ack(msg, self._apply(handle_command(msg, self._command_context()), msg.source))
 
     def _on_set_mode(self, msg: SetMode, now: float) -> None:
@@ -674,7 +674,7 @@ class Autopilot:
                 return Result.FAILED
         return result
 
-    def home_alt_m(self) -> Optional[float]:
+    def home_alt_m(self) -> float | None:
         """Home's altitude AMSL (the reference of the relative-altitude frames), None without an origin."""
         return None if self.origin is None else self.origin.alt_m - self.home_ned_m[2]
 
@@ -691,12 +691,12 @@ class Autopilot:
             return Result.DENIED
         return sched.request(message_id)
 
-    def _ack(self, msg: Union[CommandLong, CommandInt, SetMode], result: Result) -> None:
+    def _ack(self, msg: CommandLong | CommandInt | SetMode, result: Result) -> None:
         command = msg.command if isinstance(msg, (CommandLong, CommandInt)) else int(MsgId.SET_MODE)
         src = msg.source
         self.gcs.reply(src, lambda mav: tm.encode_command_ack(mav, command, result, src.system, src.component))
 
-    def _on_target(self, msg: Union[SetPositionTargetLocalNed, SetPositionTargetGlobalInt, SetAttitudeTarget],
+    def _on_target(self, msg: SetPositionTargetLocalNed | SetPositionTargetGlobalInt | SetAttitudeTarget,
                    now: float) -> None:
         if self.mode.number is not Mode.GUIDED:
             self.text(Severity.WARNING, "Target ignored: not in GUIDED", limit=True)

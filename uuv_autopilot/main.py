@@ -25,8 +25,8 @@ import os
 import signal
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 from protocols.canbus import add_bus_arguments, open_bus_from_args
 from protocols.dronecan import AUTOPILOT_NODE_ID, NODE_OFFLINE_TIMEOUT_S
@@ -106,7 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mission", metavar="FILE",
                    help=f"mission file, persisted atomically (default {default_mission_path('VEHICLE')})")
     p.add_argument("--home", type=home_argument, default=DEFAULT_HOME, metavar="LAT,LON,ALT[,HDG]",
-                   help="global origin and home, as ArduPilot SITL's --home (default %s)" % DEFAULT_HOME.flag())
+                   help=f"global origin and home, as ArduPilot SITL's --home (default {DEFAULT_HOME.flag()})")
     p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key file (32 bytes or 64 hex digits)")
     p.add_argument("--tlog", metavar="FILE", help="telemetry log of the GCS links (MAVProxy .tlog)")
     p.add_argument("--log", metavar="FILE", help="controller log, one CSV row per control period")

@@ -27,8 +27,9 @@ and :meth:`send_telemetry` sends what each link's scheduler says is due.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 from protocols.ardusub import MAV_COMP_ID_AUTOPILOT1, MsgId, Severity
 from uuv_autopilot.gcs_link import Clock, GcsLink, LinkSpec, LinkStats, Signing, TlogWriter

@@ -15,7 +15,7 @@ clock. This module imports no pymavlink: it only reads attributes.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Union
+from typing import Any
 
 from protocols.ardusub import MsgId
 from protocols.errors import ProtocolError
@@ -221,23 +221,11 @@ class SetupSigning:
     initial_timestamp: int
 
 
-Inbound = Union[
-    Heartbeat,
-    ManualControl,
-    SetPositionTargetLocalNed,
-    SetPositionTargetGlobalInt,
-    SetAttitudeTarget,
-    CommandLong,
-    CommandInt,
-    ParamRequestList,
-    ParamRequestRead,
-    ParamSet,
-    SetMode,
-    Timesync,
-    SetGpsGlobalOrigin,
-    RequestDataStream,
-    SetupSigning,
-]
+Inbound = (
+    Heartbeat | ManualControl | SetPositionTargetLocalNed | SetPositionTargetGlobalInt | SetAttitudeTarget |
+    CommandLong | CommandInt | ParamRequestList | ParamRequestRead | ParamSet | SetMode | Timesync |
+    SetGpsGlobalOrigin | RequestDataStream | SetupSigning
+)
 
 
 def addressed_to(msg: Inbound, system_id: int, component_id: int) -> bool:

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-from typing import Optional
 
 from protocols.ardusub import Mode, Severity
 from protocols.errors import UuvError
@@ -63,18 +62,18 @@ class MissionService:
 
     # ------------------------------------------------------------------ the protocol
 
-    def handle(self, msg: MissionInbound, now_s: float, mode: FlightMode, origin: Optional[GlobalOrigin],
+    def handle(self, msg: MissionInbound, now_s: float, mode: FlightMode, origin: GlobalOrigin | None,
                home_ned_m: Vec3) -> MissionOutcome:
         """The answer to one mission message; a new mission reaches a running AUTO, a set-current too."""
         return self._applied(self._persisted(self.protocol.handle(msg, now_s, self._context(mode, origin, home_ned_m))),
                              mode)
 
-    def set_current_command(self, seq: int, mode: FlightMode, origin: Optional[GlobalOrigin],
+    def set_current_command(self, seq: int, mode: FlightMode, origin: GlobalOrigin | None,
                             home_ned_m: Vec3) -> MissionOutcome:
         """MAV_CMD_DO_SET_MISSION_CURRENT: as MISSION_SET_CURRENT (accepted iff outcome.set_current is set)."""
         return self._applied(self.protocol.set_current(seq, self._context(mode, origin, home_ned_m)), mode)
 
-    def _context(self, mode: FlightMode, origin: Optional[GlobalOrigin], home_ned_m: Vec3) -> MissionContext:
+    def _context(self, mode: FlightMode, origin: GlobalOrigin | None, home_ned_m: Vec3) -> MissionContext:
         return MissionContext(home_item(origin, home_ned_m), self.current_seq(mode), self.state(mode),
                               self.auto_running(mode))
 
@@ -107,7 +106,7 @@ class MissionService:
 
     # ------------------------------------------------------------------ AUTO
 
-    def plan(self, origin: Optional[GlobalOrigin], limits: TargetLimits, home_ned_m: Vec3,
+    def plan(self, origin: GlobalOrigin | None, limits: TargetLimits, home_ned_m: Vec3,
              settings: AutoSettings) -> MissionPlan:
         """What a new AUTO flies: the stored mission from the item it resumes at."""
         start = self.resume_seq if self.resume_seq < self.mission.count else FIRST_ITEM

@@ -21,13 +21,13 @@ sample of a time before the other samples of that time).
 from __future__ import annotations
 
 import math
-from typing import Optional, Sequence, Union
+from collections.abc import Sequence
 
 from protocols.sensor_samples import DvlSample, GpsFix, GpsSample, ImuSample, MagSample, PressureSample
 from uuv_autopilot.gnc.estimator import EkfStatus, EstimatorConfig, Fusion, NavigationFilter, NavigationSolution
 from uuv_autopilot.gnc.geo import GlobalOrigin, global_to_local
 
-Sample = Union[ImuSample, MagSample, PressureSample, DvlSample, GpsSample]
+Sample = ImuSample | MagSample | PressureSample | DvlSample | GpsSample
 
 
 def estimator_config(vehicle, **changes) -> EstimatorConfig:
@@ -66,8 +66,8 @@ def estimator_config(vehicle, **changes) -> EstimatorConfig:
 class Navigator:
     """One vehicle's filter and the conversions of the module docstring."""
 
-    def __init__(self, vehicle, config: Optional[EstimatorConfig] = None,
-                 mag_offsets_ut: Optional[Sequence[float]] = None) -> None:
+    def __init__(self, vehicle, config: EstimatorConfig | None = None,
+                 mag_offsets_ut: Sequence[float] | None = None) -> None:
         s = vehicle.sensors
         self.sensors = s
         self.filter = NavigationFilter(config if config is not None else estimator_config(vehicle))
@@ -79,7 +79,7 @@ class Navigator:
     def reset(self) -> None:
         self.filter.reset()
 
-    def feed(self, sample: Sample) -> Optional[Fusion]:
+    def feed(self, sample: Sample) -> Fusion | None:
         """Give the filter one sample; the outcome of an aid's update (None for an IMU sample or no measurement)."""
         f = self.filter
         if isinstance(sample, ImuSample):

@@ -31,9 +31,9 @@ import enum
 import math
 import struct
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Union
 
 from protocols.ardusub import ArmingCheck, FsGcsAction, FsPilotAction, StreamGroup
 from protocols.errors import ConfigError
@@ -46,7 +46,7 @@ PARAM_ID_LEN = 16
 FILE_HEADER = "# uuv-autopilot parameters v1"
 MAX_GCS_LINKS = 4
 
-Value = Union[int, float]
+Value = int | float
 
 
 class ParamType(enum.IntEnum):

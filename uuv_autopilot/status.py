@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Optional
 
 from protocols.ardusub import Mode
 from protocols.dronecan_messages import INT14_MAX
@@ -47,22 +46,22 @@ class AutopilotSnapshot:
     mode: Mode
     mode_name: str
     uses_pilot_input: bool
-    decision: Optional[FailsafeDecision]
-    vehicle: Optional[tm.VehicleSnapshot]  # the last sim-link state, None before the first
-    state_age_s: Optional[float]  # None: no state yet
+    decision: FailsafeDecision | None
+    vehicle: tm.VehicleSnapshot | None  # the last sim-link state, None before the first
+    state_age_s: float | None  # None: no state yet
     state_fresh: bool
     escs: tuple[EscSnapshot, ...]
     esc_alive: tuple[bool, ...]
-    output: Optional[ControllerOutput]  # of the last control tick, None while not controlling
-    reference: Optional[ControllerState]  # the reference that output tracked
+    output: ControllerOutput | None  # of the last control tick, None while not controlling
+    reference: ControllerState | None  # the reference that output tracked
     control_rate_hz: float
     clock: ClockFigures
     outputs: tuple[int, ...]  # the last RawCommand's int14 values
     max_heave_n: float  # what the thrusters make on the heave axis (VFR_HUD's throttle scale)
     comm_errors: int
-    origin: Optional[GlobalOrigin]
+    origin: GlobalOrigin | None
     home_ned_m: Vec3
-    home_alt_m: Optional[float]  # AMSL, None without an origin
+    home_alt_m: float | None  # AMSL, None without an origin
     mission_current: CurrentOut  # MISSION_CURRENT as it stands
     uid: int
     rawcommands_sent: int
@@ -112,7 +111,7 @@ def named_values(s: AutopilotSnapshot) -> tuple[tuple[str, float], ...]:
     return tuple(values)
 
 
-def _esc_telemetry(e: EscSnapshot) -> Optional[tm.EscTelemetry]:
+def _esc_telemetry(e: EscSnapshot) -> tm.EscTelemetry | None:
     if e.last_status_s is None:
         return None
     temp = e.temperature_k - 273.15 if math.isfinite(e.temperature_k) else 0.0

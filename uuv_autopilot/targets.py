@@ -25,8 +25,8 @@ says what was wrong and what is allowed. Unused fields may hold anything
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from protocols.ardusub import (
     DO_REPOSITION_FLAGS_CHANGE_MODE,

@@ -17,8 +17,9 @@ default), plus one-shot REQUEST_MESSAGE requests.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 from protocols.ardusub import (
     ARDUSUB_COMPAT_VERSION,

@@ -9,8 +9,8 @@ and adding a sensor or a fault changes no other sensor's noise.
 from __future__ import annotations
 
 import random
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Optional, Sequence
 
 from protocols.sensor_samples import DvlSample, GpsSample, ImuSample, MagSample, PressureSample
 from sitl.sensors.common import SensorFault, SensorId, TrueMotion
@@ -25,11 +25,11 @@ from sitl.sensors.pressure import PressureSensor
 class Readings:
     """What the sensors read at one time; None for each that has no reading due."""
 
-    imu: Optional[ImuSample] = None
-    magnetometer: Optional[MagSample] = None
-    pressure: Optional[PressureSample] = None
-    dvl: Optional[DvlSample] = None
-    gps: Optional[GpsSample] = None
+    imu: ImuSample | None = None
+    magnetometer: MagSample | None = None
+    pressure: PressureSample | None = None
+    dvl: DvlSample | None = None
+    gps: GpsSample | None = None
 
 
 def sensor_rng(seed: int, sensor: SensorId) -> random.Random:
@@ -40,7 +40,7 @@ def sensor_rng(seed: int, sensor: SensorId) -> random.Random:
 class SensorBank:
     """The five sensors of a vehicle (``vehicle.sensors``) on a plant with an optional sea floor."""
 
-    def __init__(self, vehicle, *, floor_depth_m: Optional[float], seed: int,
+    def __init__(self, vehicle, *, floor_depth_m: float | None, seed: int,
                  faults: Sequence[SensorFault] = ()) -> None:
         s = vehicle.sensors
         self.imu = Imu(s.imu, gravity_ms2=vehicle.gravity_ms2, rng=sensor_rng(seed, SensorId.IMU), faults=faults)

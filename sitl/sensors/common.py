@@ -26,9 +26,9 @@ faults overlap, the one that started last acts.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import Enum
-from typing import Callable, Sequence
 
 from sitl.physics import Plant
 from uuv_autopilot.gnc.vec import Vec6

@@ -37,7 +37,7 @@ velocity noises, the four range noises (drawn with or without lock).
 from __future__ import annotations
 
 import math
-from typing import Optional, Sequence
+from collections.abc import Sequence
 
 from protocols.sensor_samples import DvlSample, DvlStatus
 from sitl.physics import Rng
@@ -58,7 +58,7 @@ def _pseudo_inverse(beams: Sequence[Sequence[float]]) -> tuple[tuple[float, ...]
 
 
 class Dvl:
-    def __init__(self, config: DvlConfig, *, floor_depth_m: Optional[float], rng: Rng,
+    def __init__(self, config: DvlConfig, *, floor_depth_m: float | None, rng: Rng,
                  faults: Sequence[SensorFault] = ()) -> None:
         self.config = config
         self.floor_depth_m = floor_depth_m

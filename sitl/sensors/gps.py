@@ -28,7 +28,7 @@ with or without a fix).
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 from protocols.sensor_samples import GpsFix, GpsSample
 from sitl.physics import Rng

@@ -34,7 +34,7 @@ at each reading the gyro noise, accel noise, gyro walk, accel walk (xyz each).
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 from protocols.sensor_samples import ImuSample
 from sitl.physics import Rng

@@ -16,7 +16,7 @@ Soft iron and the thrusters' currents are not modelled.
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 from protocols.sensor_samples import MagSample
 from sitl.physics import Rng

@@ -26,7 +26,7 @@ noise, then the drift step.
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 from protocols.sensor_samples import PressureSample
 from sitl.physics import Rng

@@ -14,8 +14,8 @@ from pathlib import Path
 os.environ["MAVLINK20"] = "1"  # before pymavlink.mavutil is imported anywhere
 
 import pytest
-
 from fake_autopilot import REPO, can_port, multicast_bus
+
 from tools.stack import free_udp_port
 
 STATUS_RE = re.compile(r"uuv-autopilot status (.*)$")

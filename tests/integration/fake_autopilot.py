@@ -90,7 +90,7 @@ class FakeAutopilot:
         self.sock.settimeout(timeout_s)
         try:
             data, _ = self.sock.recvfrom(4096)
-        except socket.timeout:
+        except TimeoutError:
             return None
         states = self.decoder.decode(data)
         for s in states:

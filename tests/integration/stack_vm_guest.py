@@ -34,8 +34,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np  # noqa: E402
-
 from stack_harness import Flight, attitude_errors_deg  # noqa: E402
+
 from tools.stack import BusChoice  # noqa: E402
 
 TARGET = (1.0, 0.0, 2.0)

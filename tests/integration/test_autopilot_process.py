@@ -13,11 +13,11 @@ import subprocess
 import time
 
 import pytest
-
 from conftest import AutopilotProcess, ScriptedPlant, autopilot_command
 from fake_autopilot import REPO, can_port
-from tools.stack import free_udp_port
+
 from protocols.mavlink_signing import signing_timestamp_now
+from tools.stack import free_udp_port
 
 pytestmark = pytest.mark.slow
 

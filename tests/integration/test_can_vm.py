@@ -45,8 +45,8 @@ import pytest
 
 from protocols.dronecan import AUTOPILOT_NODE_ID, PRIORITY_RAW_COMMAND, command_from_int14, esc_node_id
 from protocols.dronecan_messages import NodeHealth, NodeMode
-from tools import vm
 from tests.vm_support import require_vm
+from tools import vm
 
 pytestmark = [pytest.mark.vm, pytest.mark.slow]
 

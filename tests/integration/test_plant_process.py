@@ -14,8 +14,8 @@ import time
 
 import numpy as np
 import pytest
+from fake_autopilot import REPO, FakeAutopilot, can_port, plant_command, start_plant, stop
 
-from fake_autopilot import FakeAutopilot, can_port, plant_command, start_plant, stop, REPO
 from sitl.truth_log import read_truth_log
 from tools.stack import free_udp_port
 

@@ -23,8 +23,6 @@ import pytest
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
-
-from protocols.ardusub import Mode, ModeFlag, Result  # noqa: E402
 from stack_harness import (  # noqa: E402
     REF_ATT_BW_RADS,
     REF_POS_BW_RADS,
@@ -33,6 +31,8 @@ from stack_harness import (  # noqa: E402
     linear_peak_speed,
     settle_bound_s,
 )
+
+from protocols.ardusub import Mode, ModeFlag, Result  # noqa: E402
 from uuv_autopilot.gnc.attitude import error_angle, error_quaternion, from_euler  # noqa: E402
 from uuv_autopilot.params import PARAM_DEFS  # noqa: E402
 

@@ -49,9 +49,6 @@ import time
 
 import numpy as np
 import pytest
-
-from protocols.ardusub import Mode, Sensor
-from protocols.dronecan import ESC_STATUS_RATE_HZ
 from stack_harness import (
     REF_ATT_BW_RADS,
     REF_POS_BW_RADS,
@@ -59,6 +56,9 @@ from stack_harness import (
     attitude_errors_deg,
     settle_bound_s,
 )
+
+from protocols.ardusub import Mode, Sensor
+from protocols.dronecan import ESC_STATUS_RATE_HZ
 from uuv_autopilot.controller_log import read_log
 from uuv_autopilot.gnc.model import Model
 from uuv_autopilot.params import ParamStore

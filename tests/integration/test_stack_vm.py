@@ -20,8 +20,8 @@ import pytest
 
 from protocols.dronecan import AUTOPILOT_NODE_ID, esc_node_id
 from sitl.truth_log import read_truth_log
-from tools import vm
 from tests.vm_support import require_vm
+from tools import vm
 
 pytestmark = [pytest.mark.vm, pytest.mark.slow]
 

@@ -10,8 +10,8 @@ import pytest
 from protocols import canbus
 from protocols.canbus import BusConfig, CanPort, open_bus, resolve_bus_configs
 from protocols.dronecan import raw_command_frames
-from tests.protocols.dronecan_oracle import decode_candump_log, parse_candump_log
 from protocols.errors import ConfigError, LinkError
+from tests.protocols.dronecan_oracle import decode_candump_log, parse_candump_log
 
 
 @pytest.fixture(autouse=True)

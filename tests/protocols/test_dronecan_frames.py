@@ -2,7 +2,8 @@
 
 import dronecan
 import pytest
-from dronecan.transport import Frame, Transfer as DronecanTransfer, get_dronecan_data_type
+from dronecan.transport import Frame, get_dronecan_data_type
+from dronecan.transport import Transfer as DronecanTransfer
 
 from protocols.dronecan_frames import (
     CanFrame,

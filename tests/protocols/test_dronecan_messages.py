@@ -32,8 +32,8 @@ from protocols.dronecan_messages import (
     encode_raw_command,
     float16_round,
 )
-from tests.protocols.dronecan_oracle import decode_frames
 from protocols.errors import ProtocolError
+from tests.protocols.dronecan_oracle import decode_frames
 
 uavcan = dronecan.uavcan
 

@@ -8,7 +8,13 @@ import pytest
 from protocols.canbus import CanPort
 from protocols.dronecan import Decoder, message_frames, raw_command_frames, service_frames
 from protocols.dronecan_messages import (
-    GetNodeInfoRequest, GetNodeInfoResponse, HardwareVersion, NodeHealth, NodeMode, NodeStatus, RawCommand,
+    GetNodeInfoRequest,
+    GetNodeInfoResponse,
+    HardwareVersion,
+    NodeHealth,
+    NodeMode,
+    NodeStatus,
+    RawCommand,
     SoftwareVersion,
 )
 from protocols.dronecan_node import DroneCanNode, Inbound, NodeIdentity, Schedule

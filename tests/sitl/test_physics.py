@@ -7,9 +7,9 @@ import random
 
 import numpy as np
 import pytest
+from plant_test_vehicles import vehicle
 from scipy.spatial.transform import Rotation
 
-from plant_test_vehicles import vehicle
 from sitl.physics import (
     REST_STATE,
     Failure,

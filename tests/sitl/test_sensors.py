@@ -8,9 +8,9 @@ import random
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from sensor_helpers import IDEAL_GPS, IDEAL_MAG, IDEAL_PRESSURE, G, ideal, motion, unit
 
 from protocols.sensor_samples import DvlStatus, GpsFix
-from sensor_helpers import G, IDEAL_GPS, IDEAL_MAG, IDEAL_PRESSURE, ideal, motion, unit
 from sitl.sensors import (
     FaultKind,
     Gps,

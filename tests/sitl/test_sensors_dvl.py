@@ -8,9 +8,9 @@ import random
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from sensor_helpers import IDEAL_DVL, ideal, motion
 
 from protocols.sensor_samples import DvlStatus
-from sensor_helpers import IDEAL_DVL, ideal, motion
 from sitl.sensors import Dvl
 from uuv_autopilot.vehicles.sensors import DvlConfig
 

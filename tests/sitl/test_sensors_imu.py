@@ -7,10 +7,10 @@ import random
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
-
 from plant_test_vehicles import vehicle
-from sensor_helpers import G, IDEAL_IMU, ideal, motion, unit
+from scipy.spatial.transform import Rotation
+from sensor_helpers import IDEAL_IMU, G, ideal, motion, unit
+
 from sitl.physics import Plant, PlantConfig, PlantParameters
 from sitl.sensors import Imu, motion_of
 from uuv_autopilot.gnc.dynamics import make_derivative

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from protocols.errors import LinkError, ProtocolError
 from protocols.simlink import (
     CHILD_FRAME_ID,
     DEFAULT_SIM_PORT,
@@ -19,7 +20,6 @@ from protocols.simlink import (
     time_usec_from_s,
 )
 from sitl.simlink_sender import SimLinkSender, parse_endpoint
-from protocols.errors import LinkError, ProtocolError
 
 STATE = SimState(
     time_usec=12_345_678,

@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 
 import pytest
+from plant_test_vehicles import CURVE, heavy_layout, thruster
 
 from sitl.thrusters import ThrusterBank
-from plant_test_vehicles import CURVE, heavy_layout, thruster
 
 
 def one(time_constant_s=0.1, **kw):

@@ -17,15 +17,28 @@ import time
 from dataclasses import dataclass, field
 
 from protocols.ardusub import FORCE_ARM_MAGIC, Cmd, Frame, Mode, MsgId, Result, Severity
-from uuv_autopilot.gnc.attitude import error_quaternion, integrate, normalize, to_axis_angle
 from uuv_autopilot.gcs_link import GcsLink, Signing
+from uuv_autopilot.gnc.attitude import error_quaternion, integrate, normalize, to_axis_angle
 from uuv_autopilot.mavlink_messages import (
-    CommandLong, Heartbeat, ParamRequestList, ParamRequestRead, ParamSet, SetAttitudeTarget, SetPositionTargetLocalNed,
+    CommandLong,
+    Heartbeat,
+    ParamRequestList,
+    ParamRequestRead,
+    ParamSet,
+    SetAttitudeTarget,
+    SetPositionTargetLocalNed,
 )
 from uuv_autopilot.params import ParamProtocol, ParamStore
 from uuv_autopilot.telemetry import (
-    StatusSnapshot, VehicleSnapshot, encode_attitude, encode_attitude_quaternion, encode_command_ack,
-    encode_heartbeat, encode_local_position_ned, encode_param_value, encode_statustext,
+    StatusSnapshot,
+    VehicleSnapshot,
+    encode_attitude,
+    encode_attitude_quaternion,
+    encode_command_ack,
+    encode_heartbeat,
+    encode_local_position_ned,
+    encode_param_value,
+    encode_statustext,
 )
 
 
@@ -65,7 +78,7 @@ class FakeVehicle:
         self._wall0 = time.monotonic()
         self._text_id = 0
 
-    def __enter__(self) -> "FakeVehicle":
+    def __enter__(self) -> FakeVehicle:
         self._thread.start()
         return self
 

@@ -11,8 +11,8 @@ import sys
 import time
 
 import pytest
-
 from fake_vehicle import FakeVehicle
+
 from protocols.ardusub import FORCE_ARM_MAGIC, AttMask, Cmd, Frame, Mode, ModeFlag, Severity
 from tools.gcs import main
 from tools.gcs_client import GcsClient

@@ -6,9 +6,9 @@ from __future__ import annotations
 import time
 
 import pytest
+from fake_vehicle import FakeVehicle
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from fake_vehicle import FakeVehicle
 from protocols.ardusub import Cmd, Frame, Mode, Severity
 from tools.gcs_client import GcsClient, NoVehicleError, goto, parse_mode, watch
 from tools.gcs_client.tracking import TelemetryTracker

@@ -12,8 +12,8 @@ from pymavlink import mavutil, mavwp  # noqa: E402
 
 from protocols.errors import ConfigError  # noqa: E402
 from protocols.mission import LOCATION_COMMANDS  # noqa: E402
-from uuv_autopilot.mission.items import Mission, MissionItem  # noqa: E402
 from tools.mission_files import format_plan, format_wpl, parse_plan, parse_wpl, read_mission, write_mission  # noqa
+from uuv_autopilot.mission.items import Mission, MissionItem  # noqa: E402
 
 MISSION = Mission((
     MissionItem(0, 0, 16, current=1, x=470000000, y=80000000, z=400.0),

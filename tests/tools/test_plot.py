@@ -10,12 +10,12 @@ import math
 import numpy as np
 import pytest
 
+from protocols.errors import ConfigError
 from sitl.truth_log import TruthLogHeader, TruthLogWriter
 from tools import plot
-from tools.scenarios import CSV_COLUMNS, _CsvLog
 from tools.offline import Actuation
 from tools.paper import PaperSettings, cycle_metrics, run
-from protocols.errors import ConfigError
+from tools.scenarios import CSV_COLUMNS, _CsvLog
 
 
 @pytest.fixture(scope="module")

@@ -7,16 +7,16 @@ import math
 
 import numpy as np
 import pytest
-
 from fake_vehicle import FakeVehicle
+
 from protocols.ardusub import Severity
 from tools import scenarios
 from tools.gcs_client import GcsClient
-from tools.scenarios import TrajectorySample, StartPose, build, check_depths, read_scenario_log
+from tools.offline import PaperReference
+from tools.scenarios import StartPose, TrajectorySample, build, check_depths, read_scenario_log
+from tools.square_wave import PAPER_AXIS, paper_angle_target_rad, paper_position_target_m
 from tools.stack import free_udp_port as free_port
 from uuv_autopilot.gnc.attitude import error_angle, error_quaternion, u_matrix
-from tools.square_wave import PAPER_AXIS, paper_angle_target_rad, paper_position_target_m
-from tools.offline import PaperReference
 from uuv_autopilot.gnc.reference_attitude import AngleAxisReference
 from uuv_autopilot.gnc.reference_position import PositionReference
 
@@ -46,7 +46,7 @@ def test_paper_setpoints_are_the_offline_study_reference_on_the_grid():
         angle_target=paper_angle_target_rad,
     )
     state = ref.initial()
-    for k, t in enumerate(sc.times()):
+    for _k, t in enumerate(sc.times()):
         pos, att = ref.signals(state)
         sp = sc.sample(t)
         assert sp.position_m == pytest.approx(pos.x_d, abs=1e-12)

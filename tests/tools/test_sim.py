@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from protocols.canbus import MULTICAST_GROUP
+from protocols.errors import ConfigError
 from tools import scenarios
 from tools.scenarios import StartPose
 from tools.sim import build_parser, config_from_args, default_log_dir, plant_fault_args, scenario_time_offset
@@ -22,7 +23,6 @@ from tools.stack import (
     last_lines,
     last_truth_time_s,
 )
-from protocols.errors import ConfigError
 
 
 def test_bus_choice_names_map_to_python_can_interface_and_channel():

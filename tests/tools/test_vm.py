@@ -16,8 +16,8 @@ from pathlib import Path
 import can
 import pytest
 
-from tools import vm
 from tests.vm_support import require_vm
+from tools import vm
 
 REPO = Path(__file__).resolve().parents[2]
 VCAN_SETUP = REPO / "tools" / "vcan_setup.sh"

@@ -51,7 +51,7 @@ class Client:
         while time.monotonic() < end:
             try:
                 data, _ = self.sock.recvfrom(4096)
-            except socket.timeout:
+            except TimeoutError:
                 continue
             try:
                 out.extend(self.rx.parse_buffer(data) or [])

@@ -4,9 +4,9 @@ import math
 
 import pytest
 
-from uuv_autopilot.gnc.controller import Controller, ControllerSettings, Setpoint
-from uuv_autopilot.controller_log import ControllerLogWriter, columns, is_controller_log, read_log
 from protocols.errors import ConfigError
+from uuv_autopilot.controller_log import ControllerLogWriter, columns, is_controller_log, read_log
+from uuv_autopilot.gnc.controller import Controller, ControllerSettings, Setpoint
 from uuv_autopilot.gnc.model import Model
 from uuv_autopilot.gnc.reference_attitude import AttitudeTarget
 from uuv_autopilot.gnc.reference_position import PositionTarget

@@ -11,9 +11,9 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from protocols.ardusub import Mode, ModeFlag
-from tests.uuv_autopilot.gcs_harness import Client, Service
 from protocols.errors import ConfigError, LinkError
 from protocols.mavlink_signing import read_key_file
+from tests.uuv_autopilot.gcs_harness import Client, Service
 from uuv_autopilot.gcs_link import DEFAULT_GCS_LINK, GcsLink, LinkSpec, Signing, TlogWriter
 from uuv_autopilot.mavlink_messages import CommandLong, Heartbeat, ManualControl, SetupSigning
 from uuv_autopilot.telemetry import StatusSnapshot, encode_heartbeat

@@ -14,18 +14,17 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from protocols.ardusub import FORCE_ARM_MAGIC, Mode, Result
-from protocols.simlink import SimState
-from uuv_autopilot.can_link import CanLink
-from uuv_autopilot.escs import EscLinkState, EscSnapshot
-from protocols.simlink import OdometryEncoder
-from sitl.simlink_sender import SimLinkSender
-from uuv_autopilot.clock import LockstepClock, LockstepEvent, WallClock
 from protocols.errors import LinkError
+from protocols.simlink import OdometryEncoder, SimState
+from sitl.simlink_sender import SimLinkSender
+from uuv_autopilot.can_link import CanLink
+from uuv_autopilot.clock import LockstepClock, LockstepEvent, WallClock
+from uuv_autopilot.escs import EscLinkState, EscSnapshot
 from uuv_autopilot.loop import Autopilot
 from uuv_autopilot.mavlink_gcs import GroundStation
-from uuv_autopilot.sim_link import SimLinkReceiver
-from uuv_autopilot.settings import VehicleContext, param_defs_for
 from uuv_autopilot.params import ParamStore
+from uuv_autopilot.settings import VehicleContext, param_defs_for
+from uuv_autopilot.sim_link import SimLinkReceiver
 from uuv_autopilot.vehicles import load_vehicle
 
 VEHICLE = VehicleContext.of(load_vehicle("bluerov2_heavy"))
@@ -442,7 +441,7 @@ def test_wall_clock_keeps_absolute_deadlines_and_counts_overruns():
     t = [0.0]
     rng = random.Random(1)
     clock = WallClock(100.0, now=lambda: t[0], sleep=lambda dt: t.__setitem__(0, t[0] + dt))
-    for k in range(1000):
+    for _k in range(1000):
         clock.wait_next()
         t[0] += rng.uniform(0.0, 0.008)  # work shorter than a period
     assert clock.overruns == 0

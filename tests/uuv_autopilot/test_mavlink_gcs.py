@@ -9,10 +9,9 @@ from tests.uuv_autopilot.gcs_harness import Client
 from uuv_autopilot.gnc.attitude import from_euler
 from uuv_autopilot.gnc.geo import GlobalOrigin
 from uuv_autopilot.mavlink_gcs import GroundStation
-from uuv_autopilot.telemetry import TelemetryFrame
 from uuv_autopilot.mavlink_messages import CommandLong, Heartbeat
 from uuv_autopilot.params import ParamStore
-from uuv_autopilot.telemetry import EscTelemetry, StatusSnapshot, VehicleSnapshot, encode_command_ack
+from uuv_autopilot.telemetry import EscTelemetry, StatusSnapshot, TelemetryFrame, VehicleSnapshot, encode_command_ack
 
 STATUS = StatusSnapshot(armed=False, mode=Mode.MANUAL, failsafe_active=False, state_healthy=True, escs_healthy=True)
 VEHICLE = VehicleSnapshot(1.0, (1.0, 2.0, 3.0), from_euler(0.0, 0.0, 1.0), (0.5, 0.0, 0.0), (0.0, 0.0, 0.1))

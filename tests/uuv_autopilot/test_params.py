@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-from tests.uuv_autopilot.gcs_harness import Client, Service
 from protocols.errors import ConfigError
+from tests.uuv_autopilot.gcs_harness import Client, Service
 from uuv_autopilot.gcs_link import GcsLink
 from uuv_autopilot.gnc.lyapunov_w import WKind
 from uuv_autopilot.mavlink_messages import ParamRequestRead, ParamSet, Source

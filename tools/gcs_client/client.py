@@ -14,9 +14,19 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Optional, Sequence
+from collections.abc import Sequence
 
-from protocols.ardusub import FORCE_ARM_MAGIC, AttMask, Cmd, Frame, Mode, ModeFlag, PositionFields, Result, position_mask
+from protocols.ardusub import (
+    FORCE_ARM_MAGIC,
+    AttMask,
+    Cmd,
+    Frame,
+    Mode,
+    ModeFlag,
+    PositionFields,
+    Result,
+    position_mask,
+)
 from protocols.errors import LinkError
 from tools.gcs_client.connection import DEFAULT_CONNECT, GCS_COMPONENT_ID, GCS_SYSTEM_ID, VehicleConnection
 from tools.gcs_client.reports import (
@@ -44,7 +54,7 @@ class GcsClient(VehicleConnection):
     def __init__(self, connect: str = DEFAULT_CONNECT, *, system_id: int = GCS_SYSTEM_ID,
                  component_id: int = GCS_COMPONENT_ID, heartbeat_period_s: float = 1.0,
                  stale_after_s: float = 5.0, reply_timeout_s: float = 1.0, retries: int = 3,
-                 signing_key: Optional[bytes] = None, signing_link_id: int = 1) -> None:
+                 signing_key: bytes | None = None, signing_link_id: int = 1) -> None:
         if reply_timeout_s <= 0.0 or retries < 0:
             raise ValueError(f"reply timeout must be > 0 s and retries >= 0, got {reply_timeout_s}, {retries}")
         super().__init__(connect, system_id=system_id, component_id=component_id,
@@ -53,14 +63,14 @@ class GcsClient(VehicleConnection):
         self.reply_timeout_s = reply_timeout_s
         self.retries = retries
 
-    def _reply(self, timeout_s: Optional[float], retries: Optional[int]) -> tuple[float, int]:
+    def _reply(self, timeout_s: float | None, retries: int | None) -> tuple[float, int]:
         return (self.reply_timeout_s if timeout_s is None else timeout_s,
                 self.retries if retries is None else retries)
 
     # -- commands ------------------------------------------------------------------------------------------
 
-    def command_long(self, command: int, params: Sequence[float] = (), *, timeout_s: Optional[float] = None,
-                     retries: Optional[int] = None, reason_wait_s: float = REASON_WAIT_S) -> CommandAck:
+    def command_long(self, command: int, params: Sequence[float] = (), *, timeout_s: float | None = None,
+                     retries: int | None = None, reason_wait_s: float = REASON_WAIT_S) -> CommandAck:
         """Send COMMAND_LONG (retrying with a rising confirmation) and return its COMMAND_ACK.
 
         IN_PROGRESS answers extend the wait. For a result other than ACCEPTED
@@ -110,8 +120,8 @@ class GcsClient(VehicleConnection):
 
     # -- parameters ----------------------------------------------------------------------------------------
 
-    def param_get(self, name: str, *, timeout_s: Optional[float] = None,
-                  retries: Optional[int] = None) -> Optional[ParamValue]:
+    def param_get(self, name: str, *, timeout_s: float | None = None,
+                  retries: int | None = None) -> ParamValue | None:
         """PARAM_REQUEST_READ by name; None when the vehicle does not answer (it has no such parameter)."""
         _check_param_name(name)
         timeout_s, retries = self._reply(timeout_s, retries)
@@ -131,8 +141,8 @@ class GcsClient(VehicleConnection):
                     return True
         return False
 
-    def param_set(self, name: str, value: float, *, timeout_s: Optional[float] = None,
-                  retries: Optional[int] = None) -> ParamSetResult:
+    def param_set(self, name: str, value: float, *, timeout_s: float | None = None,
+                  retries: int | None = None) -> ParamSetResult:
         """PARAM_SET, answered by a PARAM_VALUE echo; refused when the echo differs (reason from STATUSTEXT).
 
         The param_type sent is the one the vehicle reported for the name (REAL32 before any report).
@@ -158,13 +168,13 @@ class GcsClient(VehicleConnection):
         raise NoVehicleError(f"no PARAM_VALUE echo for {name} after {retries + 1} PARAM_SETs: "
                              f"the vehicle has no parameter {name} or stopped answering{self._signing_hint()}")
 
-    def param_list(self, *, quiet_s: float = 0.5, retries: Optional[int] = None,
+    def param_list(self, *, quiet_s: float = 0.5, retries: int | None = None,
                    timeout_s: float = 30.0) -> tuple[ParamValue, ...]:
         """Every parameter: PARAM_REQUEST_LIST, then PARAM_REQUEST_READ by index for the ones that did not arrive."""
         retries = self.retries if retries is None else retries
         sysid, compid = self.target
         got: dict[int, ParamValue] = {}
-        count: Optional[int] = None
+        count: int | None = None
         deadline = time.monotonic() + timeout_s
 
         def collect(wait_s: float) -> None:
@@ -202,15 +212,15 @@ class GcsClient(VehicleConnection):
 
     # -- targets -------------------------------------------------------------------------------------------
 
-    def _time_boot_ms(self, sample_time_s: Optional[float] = None) -> int:
+    def _time_boot_ms(self, sample_time_s: float | None = None) -> int:
         vt = self.tracker.vehicle_time_s if sample_time_s is None else sample_time_s
         return int(round(vt * 1000.0)) & 0xFFFFFFFF if vt is not None else 0
 
-    def send_position_target(self, position_ned_m: Optional[Sequence[float]] = None, *,
-                             velocity_ned_ms: Optional[Sequence[float]] = None,
-                             accel_ned_mss: Optional[Sequence[float]] = None,
-                             yaw_rad: Optional[float] = None, yaw_rate_rads: Optional[float] = None,
-                             frame: Frame = Frame.LOCAL_NED, sample_time_s: Optional[float] = None) -> int:
+    def send_position_target(self, position_ned_m: Sequence[float] | None = None, *,
+                             velocity_ned_ms: Sequence[float] | None = None,
+                             accel_ned_mss: Sequence[float] | None = None,
+                             yaw_rad: float | None = None, yaw_rate_rads: float | None = None,
+                             frame: Frame = Frame.LOCAL_NED, sample_time_s: float | None = None) -> int:
         """One SET_POSITION_TARGET_LOCAL_NED; the fields given are used, the rest masked. Returns type_mask.
 
         sample_time_s: the vehicle time the target is a sample of (time_boot_ms; default: the vehicle's
@@ -233,8 +243,8 @@ class GcsClient(VehicleConnection):
             yaw_rad if yaw_rad is not None else 0.0, yaw_rate_rads if yaw_rate_rads is not None else 0.0)
         return mask
 
-    def send_attitude_target(self, q: Sequence[float], *, body_rates_rads: Optional[Sequence[float]] = None,
-                             sample_time_s: Optional[float] = None) -> int:
+    def send_attitude_target(self, q: Sequence[float], *, body_rates_rads: Sequence[float] | None = None,
+                             sample_time_s: float | None = None) -> int:
         """One SET_ATTITUDE_TARGET: any quaternion [w x y z] (normalised here), body-rate feed-forward if given."""
         if len(q) != 4 or not all(math.isfinite(c) for c in q):
             raise ValueError(f"quaternion must be 4 finite numbers w x y z, got {tuple(q)!r}")

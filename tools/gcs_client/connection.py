@@ -25,7 +25,7 @@ import math
 import select
 import socket
 import time
-from typing import Callable, Optional
+from collections.abc import Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -53,7 +53,7 @@ class VehicleConnection:
 
     def __init__(self, connect: str = DEFAULT_CONNECT, *, system_id: int = GCS_SYSTEM_ID,
                  component_id: int = GCS_COMPONENT_ID, heartbeat_period_s: float = 1.0,
-                 stale_after_s: float = 5.0, signing_key: Optional[bytes] = None, signing_link_id: int = 1) -> None:
+                 stale_after_s: float = 5.0, signing_key: bytes | None = None, signing_link_id: int = 1) -> None:
         try:
             self.spec = LinkSpec.parse(connect)
         except ConfigError as ex:
@@ -67,7 +67,7 @@ class VehicleConnection:
             self._sock.setblocking(False)
             if self.spec.mode == "udpin":
                 self._sock.bind((self.spec.host, self.spec.port))
-                self._peer: Optional[tuple[str, int]] = None
+                self._peer: tuple[str, int] | None = None
             else:
                 self._sock.bind(("127.0.0.1", 0))
                 self._peer = (self.spec.host, self.spec.port)
@@ -85,11 +85,11 @@ class VehicleConnection:
                 m.signing.link_id = signing_link_id
                 m.signing.timestamp = signing_timestamp_now(time.time())
             self._tx.signing.sign_outgoing = True
-        self._target: Optional[tuple[int, int]] = None
+        self._target: tuple[int, int] | None = None
         self.tracker = TelemetryTracker()
         self._opened_at_s = time.monotonic()
         self._last_hb_wall = -math.inf
-        self._last_hb_vehicle: Optional[float] = None
+        self._last_hb_vehicle: float | None = None
 
     # -- transport ---------------------------------------------------------------------------------------
 
@@ -120,7 +120,7 @@ class VehicleConnection:
         if self._sock.fileno() != -1:
             self._sock.close()
 
-    def __enter__(self) -> "VehicleConnection":
+    def __enter__(self) -> VehicleConnection:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -206,7 +206,7 @@ class VehicleConnection:
         return self.tracker.take_statustexts()
 
     @property
-    def vehicle_time_s(self) -> Optional[float]:
+    def vehicle_time_s(self) -> float | None:
         return self.tracker.vehicle_time_s
 
     def wait_heartbeat(self, timeout_s: float = 5.0) -> VehicleHeartbeat:
@@ -252,7 +252,7 @@ class VehicleConnection:
             raise NoVehicleError(f"the vehicle's telemetry stopped: nothing timed from it for {quiet:.1f} s")
 
     def wait_state(self, predicate: Callable[[VehicleHeartbeat], bool],
-                   timeout_s: float = 3.0) -> Optional[VehicleHeartbeat]:
+                   timeout_s: float = 3.0) -> VehicleHeartbeat | None:
         """The first heartbeat (within timeout_s, wall) for which predicate holds, None if none does."""
         deadline = time.monotonic() + timeout_s
         while True:

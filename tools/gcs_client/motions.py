@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Callable, Iterator, Optional, Sequence
+from collections.abc import Callable, Iterator, Sequence
 
 from protocols.ardusub import Frame, local_frame_position, local_frame_yaw
 from tools.gcs_client.client import GcsClient
@@ -28,10 +28,10 @@ def _distance(a: Sequence[float], b: Sequence[float]) -> float:
     return math.sqrt((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2 + (a[2] - b[2]) ** 2)
 
 
-def goto(gcs: GcsClient, position: Sequence[float], *, yaw_rad: Optional[float] = None,
+def goto(gcs: GcsClient, position: Sequence[float], *, yaw_rad: float | None = None,
          frame: Frame = Frame.LOCAL_NED, tolerance_m: float = 0.3, yaw_tolerance_rad: float = math.radians(5.0),
          timeout_s: float = 60.0, rate_hz: float = 4.0,
-         progress: Optional[Callable[[MotionProgress], None]] = None) -> MotionResult:
+         progress: Callable[[MotionProgress], None] | None = None) -> MotionResult:
     """Fly to a local position; the target is streamed at rate_hz (LOCAL_NED) until reached or timeout_s.
 
     The goal is what the frame means at the start (:func:`protocols.ardusub.local_frame_position`).
@@ -68,9 +68,9 @@ def goto(gcs: GcsClient, position: Sequence[float], *, yaw_rad: Optional[float] 
         gcs.wait_vehicle_time(tel.vehicle_time_s + period)
 
 
-def hold_attitude(gcs: GcsClient, q: Sequence[float], *, body_rates_rads: Optional[Sequence[float]] = None,
+def hold_attitude(gcs: GcsClient, q: Sequence[float], *, body_rates_rads: Sequence[float] | None = None,
                   tolerance_deg: float = 5.0, timeout_s: float = 60.0, hold_s: float = 0.0, rate_hz: float = 10.0,
-                  progress: Optional[Callable[[MotionProgress], None]] = None) -> MotionResult:
+                  progress: Callable[[MotionProgress], None] | None = None) -> MotionResult:
     """Stream SET_ATTITUDE_TARGET until the attitude error angle is within tolerance_deg, then hold_s more.
 
     reached is True when the error was within tolerance by timeout_s and
@@ -79,7 +79,7 @@ def hold_attitude(gcs: GcsClient, q: Sequence[float], *, body_rates_rads: Option
     qt = normalize(q)
     start = gcs.wait_telemetry(position=False)
     t0 = start.vehicle_time_s
-    reached_at: Optional[float] = None
+    reached_at: float | None = None
     period = 1.0 / rate_hz
     while True:
         tel = gcs.telemetry()
@@ -98,8 +98,8 @@ def hold_attitude(gcs: GcsClient, q: Sequence[float], *, body_rates_rads: Option
         gcs.wait_vehicle_time(tel.vehicle_time_s + period)
 
 
-def watch(gcs: VehicleConnection, *, interval_s: float = 1.0, seconds: Optional[float] = None,
-          count: Optional[int] = None) -> Iterator[WatchTick]:
+def watch(gcs: VehicleConnection, *, interval_s: float = 1.0, seconds: float | None = None,
+          count: int | None = None) -> Iterator[WatchTick]:
     """The STATUSTEXTs as they arrive, and the telemetry every interval_s; ends after seconds or count snapshots.
 
     NoVehicleError when the vehicle's telemetry stops (:meth:`VehicleConnection.check_fresh`).

@@ -6,7 +6,6 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
-from typing import Optional
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -49,7 +48,7 @@ class VehicleHeartbeat:
         return bool(self.base_mode & ModeFlag.SAFETY_ARMED)
 
     @property
-    def mode(self) -> Optional[Mode]:
+    def mode(self) -> Mode | None:
         return mode_from_number(self.custom_mode)
 
     @property
@@ -133,21 +132,21 @@ class ParamSetResult:
 class Telemetry:
     """What the vehicle last reported. Times are the vehicle's (seconds since its boot); None = not heard yet."""
 
-    heartbeat: Optional[VehicleHeartbeat]
-    vehicle_time_s: Optional[float]
-    position_time_s: Optional[float]
-    position_ned_m: Optional[Vec3]
-    velocity_ned_ms: Optional[Vec3]
-    attitude_time_s: Optional[float]
-    q: Optional[Quat]
-    rates_body_rads: Optional[Vec3]
+    heartbeat: VehicleHeartbeat | None
+    vehicle_time_s: float | None
+    position_time_s: float | None
+    position_ned_m: Vec3 | None
+    velocity_ned_ms: Vec3 | None
+    attitude_time_s: float | None
+    q: Quat | None
+    rates_body_rads: Vec3 | None
     esc_rpm: tuple[int, ...]
-    sensors_health: Optional[int]
+    sensors_health: int | None
     named_values: tuple[tuple[str, float], ...]
     statustexts: tuple[StatusText, ...]
 
     @property
-    def euler_deg(self) -> Optional[Vec3]:
+    def euler_deg(self) -> Vec3 | None:
         if self.q is None:
             return None
         return tuple(math.degrees(a) for a in to_euler(self.q))
@@ -158,9 +157,9 @@ class MotionProgress:
     """One tick of goto or hold_attitude (:mod:`tools.gcs_client.motions`), in vehicle time."""
 
     elapsed_s: float
-    position_ned_m: Optional[Vec3]
-    distance_m: Optional[float]
-    attitude_error_deg: Optional[float]
+    position_ned_m: Vec3 | None
+    distance_m: float | None
+    attitude_error_deg: float | None
     reached: bool
 
 
@@ -170,10 +169,10 @@ class MotionResult:
 
     reached: bool
     elapsed_s: float
-    target_ned_m: Optional[Vec3]
-    target_q: Optional[Quat]
-    distance_m: Optional[float]
-    attitude_error_deg: Optional[float]
+    target_ned_m: Vec3 | None
+    target_q: Quat | None
+    distance_m: float | None
+    attitude_error_deg: float | None
     statustexts: tuple[StatusText, ...] = ()
 
 
@@ -199,4 +198,4 @@ class WatchTick:
     """What one moment of :func:`~tools.gcs_client.motions.watch` brought: new STATUSTEXTs, telemetry when due."""
 
     statustexts: tuple[StatusText, ...]
-    telemetry: Optional[Telemetry]
+    telemetry: Telemetry | None

@@ -13,7 +13,6 @@ was last reported with.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Optional
 
 from tools.gcs_client.reports import ParamValue, Quat, StatusText, Telemetry, Vec3, VehicleHeartbeat
 from uuv_autopilot.gnc.attitude import from_euler, normalize
@@ -31,18 +30,18 @@ TIMED = frozenset({"ATTITUDE", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "SYS
 class TelemetryTracker:
     """What one vehicle last reported; :meth:`update` with each of its messages, :meth:`snapshot` to read."""
 
-    heartbeat: Optional[VehicleHeartbeat] = None
-    vehicle_time_s: Optional[float] = None
-    timed_at_s: Optional[float] = None  # the receiver's monotonic time of the last timed message
-    position_time_s: Optional[float] = None
-    position: Optional[Vec3] = None
-    velocity: Optional[Vec3] = None
-    attitude_time_s: Optional[float] = None
-    quaternion_time_s: Optional[float] = None
-    q: Optional[Quat] = None
-    rates: Optional[Vec3] = None
+    heartbeat: VehicleHeartbeat | None = None
+    vehicle_time_s: float | None = None
+    timed_at_s: float | None = None  # the receiver's monotonic time of the last timed message
+    position_time_s: float | None = None
+    position: Vec3 | None = None
+    velocity: Vec3 | None = None
+    attitude_time_s: float | None = None
+    quaternion_time_s: float | None = None
+    q: Quat | None = None
+    rates: Vec3 | None = None
     esc_rpm: list[int] = field(default_factory=list)
-    sensors_health: Optional[int] = None
+    sensors_health: int | None = None
     named: dict[str, float] = field(default_factory=dict)
     texts: list[StatusText] = field(default_factory=list)
     param_values: dict[str, ParamValue] = field(default_factory=dict)

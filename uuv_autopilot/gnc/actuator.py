@@ -37,8 +37,8 @@ N        compensation horizon in periods, >= 1        -      -
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 
 @dataclass(frozen=True, slots=True)

@@ -55,8 +55,9 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol, Sequence
+from typing import Protocol
 
 from uuv_autopilot.gnc.model import Model
 from uuv_autopilot.gnc.regressor import Regressor

@@ -61,9 +61,10 @@ An axis is saturated when |tau_achieved_j - tau_j| > abs_tol + rel_tol |tau_j|.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from operator import mul
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 from scipy.optimize import nnls

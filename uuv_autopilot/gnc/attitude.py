@@ -24,7 +24,7 @@ picks the one with eta >= 0, as the paper does for q_d.
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 from uuv_autopilot.gnc.vec import Quat, Vec, mat3_t_vec, mat3_vec
 

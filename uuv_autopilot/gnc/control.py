@@ -42,8 +42,8 @@ from __future__ import annotations
 
 import math
 import numbers
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 from uuv_autopilot.gnc.lyapunov_w import WShape
 from uuv_autopilot.gnc.model import Model

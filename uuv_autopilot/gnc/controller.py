@@ -40,8 +40,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Optional, Sequence, Union
 
 from uuv_autopilot.gnc.actuator import LagState, RotorLagCompensator
 from uuv_autopilot.gnc.adaptation import AdaptiveLaw, AdaptiveState, DeadZone
@@ -53,7 +53,7 @@ from uuv_autopilot.gnc.reference_position import PositionReference, PositionRefe
 from uuv_autopilot.gnc.regressor import ParameterGroup, Regressor
 from uuv_autopilot.gnc.vec import Vec6
 
-NO_OVERRIDE: tuple[Optional[float], ...] = (None,) * 6
+NO_OVERRIDE: tuple[float | None, ...] = (None,) * 6
 
 
 @dataclass(frozen=True)
@@ -62,12 +62,12 @@ class ReferenceSettings:
 
     position_bandwidth_rads: float = 0.5
     position_zeta: float = 1.0
-    max_speed_ms: Optional[float] = None
-    max_accel_ms2: Optional[float] = None
+    max_speed_ms: float | None = None
+    max_accel_ms2: float | None = None
     attitude_bandwidth_rads: float = 1.0
     attitude_zeta: float = 1.0
-    max_rate_rads: Optional[float] = None
-    max_angular_accel_rads2: Optional[float] = None
+    max_rate_rads: float | None = None
+    max_angular_accel_rads2: float | None = None
 
 
 @dataclass(frozen=True)
@@ -79,12 +79,12 @@ class AdaptationSettings:
     """
 
     groups: tuple[ParameterGroup, ...] = (ParameterGroup.INERTIA,)
-    gamma: Union[float, Sequence] = 0.02  # one value for all (the paper: 0.02 I), n values, or n x n
-    theta0: Optional[Sequence[float]] = None  # None: zeros (the paper); the autopilot starts from its model's theta
-    lower_bounds: Optional[Sequence[float]] = None
-    upper_bounds: Optional[Sequence[float]] = None
+    gamma: float | Sequence = 0.02  # one value for all (the paper: 0.02 I), n values, or n x n
+    theta0: Sequence[float] | None = None  # None: zeros (the paper); the autopilot starts from its model's theta
+    lower_bounds: Sequence[float] | None = None
+    upper_bounds: Sequence[float] | None = None
     freeze_on_saturation: bool = True
-    dead_zone: Optional[DeadZone] = None
+    dead_zone: DeadZone | None = None
     leakage_per_s: float = 0.0
 
 
@@ -93,7 +93,7 @@ class ControllerSettings:
     dt_s: float
     gains: TrackingGains = field(default_factory=TrackingGains)
     reference: ReferenceSettings = field(default_factory=ReferenceSettings)
-    adaptation: Optional[AdaptationSettings] = None  # None: the model-based law (eq. 24)
+    adaptation: AdaptationSettings | None = None  # None: the model-based law (eq. 24)
 
     def __post_init__(self) -> None:
         if not (isinstance(self.dt_s, (int, float)) and math.isfinite(self.dt_s) and self.dt_s > 0.0):
@@ -110,15 +110,15 @@ class Setpoint:
 
     position: PositionTarget
     attitude: AttitudeTarget
-    wrench_override: tuple[Optional[float], ...] = NO_OVERRIDE
+    wrench_override: tuple[float | None, ...] = NO_OVERRIDE
 
 
 @dataclass(frozen=True)
 class ControllerState:
     position_ref: PositionReferenceState
     attitude_ref: AttitudeReferenceState
-    adaptive: Optional[AdaptiveState]
-    rotor: Optional[LagState] = None  # the compensator's rotor thrust estimate (None without one)
+    adaptive: AdaptiveState | None
+    rotor: LagState | None = None  # the compensator's rotor thrust estimate (None without one)
 
 
 @dataclass(frozen=True)
@@ -147,8 +147,8 @@ class Controller:
         self,
         model: Model,
         settings: ControllerSettings,
-        allocator: Optional[Allocator] = None,
-        lag: Optional[RotorLagCompensator] = None,
+        allocator: Allocator | None = None,
+        lag: RotorLagCompensator | None = None,
     ):
         self.model = model
         self.settings = settings
@@ -239,17 +239,17 @@ class Controller:
 
     def track(
         self,
-        adaptive: Optional[AdaptiveState],
+        adaptive: AdaptiveState | None,
         *,
         position_m: Sequence[float],
         q: Sequence[float],
         nu: Sequence[float],
         position_ref: PositionReferenceState,
         attitude_ref: AttitudeReferenceState,
-        wrench_override: tuple[Optional[float], ...] = NO_OVERRIDE,
+        wrench_override: tuple[float | None, ...] = NO_OVERRIDE,
         failed: frozenset[int] = NO_FAILURES,
-        rotor: Optional[LagState] = None,
-    ) -> tuple[Optional[AdaptiveState], Optional[LagState], ControllerOutput]:
+        rotor: LagState | None = None,
+    ) -> tuple[AdaptiveState | None, LagState | None, ControllerOutput]:
         """Steps 1-4 of the module docstring on a given reference; theta^ and F^ for the next period.
 
         The offline simulator calls this with the paper's own reference
@@ -312,7 +312,7 @@ class Controller:
         nu: Sequence[float],
         setpoint: Setpoint,
         failed: frozenset[int] = NO_FAILURES,
-        follow: Optional[Callable[[ControllerState], ControllerState]] = None,
+        follow: Callable[[ControllerState], ControllerState] | None = None,
     ) -> tuple[ControllerState, ControllerOutput]:
         """One control period with the built-in reference models (module docstring, steps 0-4).
 

@@ -24,8 +24,8 @@ derivative is -omega x nu_c, so nu_dot = nu_rel_dot - [omega x v_c_body; 0].
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence
 
 from uuv_autopilot.gnc.model import Model
 
@@ -45,7 +45,7 @@ class RigidBodyState:
         return tuple(self.position_m) + tuple(self.q) + tuple(self.nu)
 
     @classmethod
-    def from_vector(cls, time_s: float, x: Sequence[float]) -> "RigidBodyState":
+    def from_vector(cls, time_s: float, x: Sequence[float]) -> RigidBodyState:
         return cls(time_s, tuple(x[0:3]), tuple(x[3:7]), tuple(x[7:13]))
 
 

@@ -24,7 +24,7 @@ Matrices are tuples of row tuples of plain floats (see uuv_autopilot.gnc.vec).
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 from uuv_autopilot.gnc.vec import Vec, cross3, is_finite, norm3
 

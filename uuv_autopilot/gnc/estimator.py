@@ -91,9 +91,9 @@ vertical position from depth, compass from heading.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
-from typing import Optional, Sequence
 
 import numpy as np
 
@@ -359,8 +359,8 @@ class NavigationFilter:
         self._F = np.eye(N_STATES)
         self._align_start()
         self._stats = {aid: [0, 0, -math.inf, math.nan] for aid in Aid}
-        self._depth0: Optional[float] = None  # the last depth and GPS fix seen while aligning
-        self._gps0: Optional[tuple[float, ...]] = None
+        self._depth0: float | None = None  # the last depth and GPS fix seen while aligning
+        self._gps0: tuple[float, ...] | None = None
         self.imu_skipped = 0
 
     def _align_start(self) -> None:

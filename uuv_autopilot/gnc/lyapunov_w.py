@@ -29,9 +29,10 @@ exact nu_r_dot of the clamped law stays exact.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
 
 class WKind(Enum):
@@ -222,7 +223,7 @@ class WShape:
             )
         object.__setattr__(self, "_f", _make_evaluator(self.kind, self.p, float(self.dw_limit)))
 
-    def for_sample_time(self, *, c: float, dt_s: float) -> "WShape":
+    def for_sample_time(self, *, c: float, dt_s: float) -> WShape:
         """This W with dw_limit lowered, if needed, so that c dw_limit dt_s <= SAMPLED_GAIN_LIMIT.
 
         Only the singular rows have a dw_limit to lower; raises ValueError when

@@ -28,8 +28,8 @@ builds C explicitly for tests and analysis, the hot path uses
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 from uuv_autopilot.gnc.vec import Vec, Vec6, cross3, mat6_vec, skew
 
@@ -90,7 +90,7 @@ class Model:
         object.__setattr__(self, "_inverse_dynamics", _bind_inverse_dynamics(self))
 
     @classmethod
-    def from_vehicle(cls, vehicle) -> "Model":
+    def from_vehicle(cls, vehicle) -> Model:
         """The model of a :class:`uuv_autopilot.vehicles.Vehicle`."""
         return cls(
             M=vehicle.mass_matrix,

@@ -94,8 +94,8 @@ dt_s           step                                           s       -
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Optional, Sequence
 
 from uuv_autopilot.gnc.attitude import IDENTITY, Quat, normalize
 from uuv_autopilot.gnc.reference_position import (
@@ -164,8 +164,8 @@ class AngleAxisReference:
     bandwidth_rads: float
     dt_s: float
     zeta: float = 1.0
-    max_rate_rads: Optional[float] = None
-    max_accel_rads2: Optional[float] = None
+    max_rate_rads: float | None = None
+    max_accel_rads2: float | None = None
     _n: Vec3 = field(init=False, repr=False, compare=False)
     _filter: ThirdOrderFilter = field(init=False, repr=False, compare=False)
 
@@ -229,8 +229,8 @@ class AttitudeReference:
     bandwidth_rads: float
     dt_s: float
     zeta: float = 1.0
-    max_rate_rads: Optional[float] = None
-    max_accel_rads2: Optional[float] = None
+    max_rate_rads: float | None = None
+    max_accel_rads2: float | None = None
     _gains: tuple[float, float, float] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:

@@ -87,8 +87,8 @@ radians); :class:`PositionReference` runs one per NED axis.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Optional, Sequence, Union
 
 import numpy as np
 from scipy.linalg import expm
@@ -134,7 +134,7 @@ def check_held_jerk_step(*, bandwidth_rads: float, zeta: float, dt_s: float) -> 
         )
 
 
-def check_limit(name: str, value: Optional[float]) -> Optional[float]:
+def check_limit(name: str, value: float | None) -> float | None:
     if value is None:
         return None
     return check_positive(name, value)
@@ -151,8 +151,8 @@ class ThirdOrderFilter:
     bandwidth_rads: float
     dt_s: float
     zeta: float = 1.0
-    max_rate: Optional[float] = None
-    max_accel: Optional[float] = None
+    max_rate: float | None = None
+    max_accel: float | None = None
     _phi: tuple[float, ...] = field(init=False, repr=False, compare=False)
     _gains: tuple[float, float, float] = field(init=False, repr=False, compare=False)
     _step: Callable[..., tuple[float, float, float]] = field(init=False, repr=False, compare=False)
@@ -206,7 +206,7 @@ def _exact_step(phi: Sequence[float], dt: float) -> Callable[..., tuple[float, f
 
 
 def _held_jerk_step(
-    gains: tuple[float, float, float], dt: float, vm: Optional[float], am: Optional[float]
+    gains: tuple[float, float, float], dt: float, vm: float | None, am: float | None
 ) -> Callable[..., tuple[float, float, float]]:
     """The saturated cascade with the jerk held over the step (module docstring)."""
     k1, k2, k3 = gains
@@ -290,7 +290,7 @@ class PositionReferenceState:
     a_d: Vec3
 
 
-def _per_axis(name: str, value: Union[None, float, Sequence[float]]) -> tuple[Optional[float], ...]:
+def _per_axis(name: str, value: None | float | Sequence[float]) -> tuple[float | None, ...]:
     if value is None or isinstance(value, (int, float)):
         return (value, value, value)
     if len(value) != 3:
@@ -309,10 +309,10 @@ class PositionReference:
     bandwidth_rads: float
     dt_s: float
     zeta: float = 1.0
-    max_speed_ms: Union[None, float, tuple[float, float, float]] = None
-    max_accel_ms2: Union[None, float, tuple[float, float, float]] = None
+    max_speed_ms: None | float | tuple[float, float, float] = None
+    max_accel_ms2: None | float | tuple[float, float, float] = None
     _axes: tuple[ThirdOrderFilter, ...] = field(init=False, repr=False, compare=False)
-    _exact3: Optional[Callable[..., tuple[Vec3, Vec3, Vec3]]] = field(init=False, repr=False, compare=False)
+    _exact3: Callable[..., tuple[Vec3, Vec3, Vec3]] | None = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         speeds = _per_axis("max_speed_ms", self.max_speed_ms)

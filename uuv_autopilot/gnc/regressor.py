@@ -42,8 +42,8 @@ Phi theta + y_known equals the model exactly whatever the selection.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from enum import Enum
-from typing import Sequence
 
 from uuv_autopilot.gnc.model import Model
 from uuv_autopilot.gnc.vec import Vec6

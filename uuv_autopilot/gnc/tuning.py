@@ -78,8 +78,8 @@ theta_s,i    scale of parameter i (bounds)                    mixed, SI   -
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 from uuv_autopilot.gnc.model import Model
 from uuv_autopilot.gnc.regressor import Regressor

@@ -9,7 +9,7 @@ floats; matrices are tuples of row tuples.
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 Vec = Sequence[float]
 Mat = Sequence[Sequence[float]]

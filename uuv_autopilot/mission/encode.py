@@ -12,7 +12,7 @@ MISSION_CURRENT.mission_id are filled where the dialect in use defines them
 from __future__ import annotations
 
 import inspect
-from functools import lru_cache
+from functools import cache
 from typing import Any
 
 from uuv_autopilot.mission.protocol import AckOut, CountOut, CurrentOut, ItemOut, Outbound, RequestOut
@@ -21,7 +21,7 @@ MISSION_MODE_IN_MISSION = 1
 MISSION_MODE_SUSPENDED = 2
 
 
-@lru_cache(maxsize=None)
+@cache
 def _takes(encoder_type: type, method: str, parameter: str) -> bool:
     return parameter in inspect.signature(getattr(encoder_type, method)).parameters
 

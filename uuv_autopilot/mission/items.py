@@ -50,7 +50,6 @@ import math
 import struct
 import zlib
 from dataclasses import dataclass
-from typing import Optional
 
 from protocols.ardusub import GLOBAL_AMSL_FRAMES, GLOBAL_RELATIVE_FRAMES, Frame
 from protocols.mission import (
@@ -189,9 +188,9 @@ def upload_check(item: MissionItem) -> MissionResult:
 class NavPoint:
     """A mission point in local NED; None = keep the current value of that coordinate (ArduSub's zeros)."""
 
-    north_m: Optional[float]
-    east_m: Optional[float]
-    depth_m: Optional[float]
+    north_m: float | None
+    east_m: float | None
+    depth_m: float | None
 
     def resolved(self, current_ned_m: tuple[float, float, float]) -> tuple[float, float, float]:
         """The point with the current position filled in where the item left a coordinate out."""
@@ -207,7 +206,7 @@ class Skipped:
     reason: str
 
 
-def _limit_problem(p: NavPoint, limits: TargetLimits) -> Optional[str]:
+def _limit_problem(p: NavPoint, limits: TargetLimits) -> str | None:
     if p.depth_m is not None and p.depth_m > limits.max_depth_m:
         return f"Target depth {p.depth_m:.1f} m below max {limits.max_depth_m:.1f}"
     if p.north_m is not None:
@@ -217,7 +216,7 @@ def _limit_problem(p: NavPoint, limits: TargetLimits) -> Optional[str]:
     return None
 
 
-def nav_point(item: MissionItem, origin: Optional[GlobalOrigin], limits: TargetLimits) -> NavPoint | Skipped:
+def nav_point(item: MissionItem, origin: GlobalOrigin | None, limits: TargetLimits) -> NavPoint | Skipped:
     """The local NED point of a location-carrying item, or why ArduSub would not start it (module docstring)."""
     frame = item.frame
     if frame == Frame.LOCAL_NED:
@@ -243,7 +242,7 @@ def nav_point(item: MissionItem, origin: Optional[GlobalOrigin], limits: TargetL
     return Skipped(problem) if problem else point
 
 
-def home_item(origin: Optional[GlobalOrigin], home_ned_m: tuple[float, float, float]) -> MissionItem:
+def home_item(origin: GlobalOrigin | None, home_ned_m: tuple[float, float, float]) -> MissionItem:
     """Seq 0 as a download gives it: home as a NAV_WAYPOINT in GLOBAL (AMSL), zeros while there is no origin.
 
     ArduPilot answers seq 0 with its current home this way (AP_Mission::read_cmd_from_storage).

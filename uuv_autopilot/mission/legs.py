@@ -39,7 +39,6 @@ from __future__ import annotations
 import abc
 import math
 from dataclasses import dataclass
-from typing import Optional
 
 from uuv_autopilot.gnc.vec import Vec3
 
@@ -82,7 +81,7 @@ class Carrot:
     position_m: Vec3
     velocity_ms: Vec3
     accel_mss: Vec3
-    heading_rad: Optional[float]
+    heading_rad: float | None
     heading_rate_rads: float
 
 
@@ -164,7 +163,7 @@ class Leg(abc.ABC):
     def limits_along(self, limits: PathLimits) -> tuple[float, float]:
         """(speed, acceleration) limits of this path."""
 
-    def replan(self, limits: PathLimits, v0_ms: Optional[float] = None) -> None:
+    def replan(self, limits: PathLimits, v0_ms: float | None = None) -> None:
         """A new profile from where the carrot is now (a speed change mid-leg: DO_CHANGE_SPEED)."""
         s0, v_now = (0.0, v0_ms) if v0_ms is not None else self._sv()
         self._s0 = s0

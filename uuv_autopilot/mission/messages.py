@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Optional, Union
+from typing import Any
 
 from protocols.ardusub import Frame
 from protocols.errors import ProtocolError
@@ -70,7 +70,7 @@ class MissionItemIn:
     target_component: int
     item: MissionItem
     from_float: bool
-    invalid: Optional[MissionResult] = None
+    invalid: MissionResult | None = None
 
 
 @dataclass(frozen=True)
@@ -114,10 +114,10 @@ class MissionWritePartialList:
     mission_type: int
 
 
-MissionInbound = Union[
-    MissionCount, MissionRequestList, MissionRequest, MissionItemIn, MissionAckIn, MissionClearAll,
-    MissionSetCurrent, MissionWritePartialList,
-]
+MissionInbound = (
+    MissionCount | MissionRequestList | MissionRequest | MissionItemIn | MissionAckIn | MissionClearAll |
+    MissionSetCurrent | MissionWritePartialList
+)
 
 
 def _mission_type(m: Any) -> int:
@@ -125,7 +125,7 @@ def _mission_type(m: Any) -> int:
     return int(getattr(m, "mission_type", 0) or 0)
 
 
-def _scaled(value: float, scale: float) -> Optional[int]:
+def _scaled(value: float, scale: float) -> int | None:
     if not math.isfinite(value):
         return None
     v = round(value * scale)

@@ -62,7 +62,6 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
-from typing import Optional, Union
 
 from protocols.ardusub import Severity
 from protocols.mission import MissionCmd, MissionResult, MissionState, MissionType
@@ -150,15 +149,15 @@ class CurrentOut:
     mission_id: int
 
 
-Outbound = Union[CountOut, ItemOut, RequestOut, AckOut, CurrentOut]
+Outbound = CountOut | ItemOut | RequestOut | AckOut | CurrentOut
 
 
 @dataclass(frozen=True)
 class MissionOutcome:
     messages: tuple[Outbound, ...] = ()
     texts: tuple[tuple[Severity, str], ...] = ()
-    mission: Optional[Mission] = None  # the stored mission changed to this: persist it, give it to AUTO
-    set_current: Optional[int] = None  # MISSION_SET_CURRENT accepted: fly this item next
+    mission: Mission | None = None  # the stored mission changed to this: persist it, give it to AUTO
+    set_current: int | None = None  # MISSION_SET_CURRENT accepted: fly this item next
 
 
 NOTHING = MissionOutcome()
@@ -181,7 +180,7 @@ class _Upload:
     first: int  # first seq requested
     last: int  # last seq requested
     expected: int
-    staged: list[Optional[MissionItem]]
+    staged: list[MissionItem | None]
     last_request_s: float
     retries: int = 0
     legacy: bool = False  # the kind of request being sent
@@ -197,8 +196,8 @@ class MissionProtocol:
     def __init__(self, mission: Mission = Mission(), settings: ProtocolSettings = ProtocolSettings()) -> None:
         self.settings = settings
         self._mission = mission
-        self._upload: Optional[_Upload] = None
-        self._last_ack: Optional[tuple[tuple[int, int, int], int, AckOut]] = None
+        self._upload: _Upload | None = None
+        self._last_ack: tuple[tuple[int, int, int], int, AckOut] | None = None
 
     @property
     def mission(self) -> Mission:
@@ -212,7 +211,7 @@ class MissionProtocol:
         opaque = self._mission.opaque_id if mission_type == MissionType.MISSION else 0
         return AckOut(to, result, int(mission_type), opaque)
 
-    def _only_ack(self, to: Source, result: MissionResult, text: Optional[str] = None,
+    def _only_ack(self, to: Source, result: MissionResult, text: str | None = None,
                   mission_type: int = MissionType.MISSION) -> MissionOutcome:
         texts = ((Severity.WARNING, text),) if text else ()
         return MissionOutcome((self._ack(to, result, mission_type),), texts)
@@ -260,7 +259,7 @@ class MissionProtocol:
 
     # ------------------------------------------------------------------ upload
 
-    def _take_over(self, source: Source) -> Optional[MissionOutcome]:
+    def _take_over(self, source: Source) -> MissionOutcome | None:
         """None if source may start an upload now (its own running one is dropped), else the DENIED answer."""
         if self._upload is not None:
             if _peer(self._upload.source) != _peer(source):

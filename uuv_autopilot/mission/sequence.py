@@ -11,8 +11,6 @@ meets the same jump twice without counting ends too (it could never finish).
 
 from __future__ import annotations
 
-from typing import Optional
-
 from protocols.mission import MissionCmd
 from uuv_autopilot.mission.items import MissionItem
 
@@ -34,10 +32,10 @@ class Sequencer:
     def jumps_run(self, seq: int) -> int:
         return self._jumps_run.get(seq, 0)
 
-    def next_command(self, start: int, *, count_jumps: bool) -> Optional[MissionItem]:
+    def next_command(self, start: int, *, count_jumps: bool) -> MissionItem | None:
         """The first command at or after seq start, jumps followed; None at the end of the mission."""
         index = start
-        first_jump: Optional[int] = None
+        first_jump: int | None = None
         jumps_left = MAX_JUMPS_PER_SEARCH
         while index < len(self.items):
             item = self.items[index]

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import zlib
 from pathlib import Path
-from typing import Optional, Union
 
 from protocols.errors import ConfigError
 from uuv_autopilot.atomic_file import atomic_write
@@ -41,7 +40,7 @@ def encode_mission(mission: Mission) -> bytes:
     return body + f"# crc32 {zlib.crc32(body):08x}\n".encode("ascii")
 
 
-def decode_mission(data: bytes, path: Union[Path, str]) -> Mission:
+def decode_mission(data: bytes, path: Path | str) -> Mission:
     """The mission a file's bytes hold; ConfigError naming path and the fix if they are damaged."""
     fix = f"restore {path} from a backup, or delete it to start with no mission"
     body, sep, trailer = data.rpartition(b"# crc32 ")
@@ -74,7 +73,7 @@ def decode_mission(data: bytes, path: Union[Path, str]) -> Mission:
 class MissionStore:
     """The mission in memory and, with a path, on disk; :meth:`replace` then :meth:`flush` from a slow task."""
 
-    def __init__(self, path: Optional[Union[Path, str]] = None) -> None:
+    def __init__(self, path: Path | str | None = None) -> None:
         self.path = Path(path) if path is not None else None
         self._mission = Mission()
         self._dirty = False

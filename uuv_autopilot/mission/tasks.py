@@ -43,7 +43,6 @@ from __future__ import annotations
 import abc
 import math
 from dataclasses import dataclass
-from typing import Optional, Union
 
 from protocols.ardusub import Frame
 from protocols.mission import LOCATION_COMMANDS, MissionCmd, is_nav_command
@@ -100,8 +99,8 @@ class Situation:
 class Neighbours:
     """The navigation points around a spline or waypoint leg (None: none, or a stop there)."""
 
-    previous_start_m: Optional[Vec3]  # where the previous leg started, when the vehicle did not stop
-    next_point_m: Optional[Vec3]  # the next navigation point, when this one has no hold
+    previous_start_m: Vec3 | None  # where the previous leg started, when the vehicle did not stop
+    next_point_m: Vec3 | None  # the next navigation point, when this one has no hold
     next_is_spline: bool = False
 
 
@@ -111,7 +110,7 @@ class StartContext:
 
     carrot_m: Vec3
     carrot_speed_ms: float
-    origin: Optional[GlobalOrigin]
+    origin: GlobalOrigin | None
     limits: TargetLimits
     home_m: Vec3
     surface_depth_m: float
@@ -151,7 +150,7 @@ class _Timer:
     """Time spent since it was started (None: not started)."""
 
     def __init__(self) -> None:
-        self.elapsed_s: Optional[float] = None
+        self.elapsed_s: float | None = None
 
     def run(self, dt_s: float) -> float:
         self.elapsed_s = 0.0 if self.elapsed_s is None else self.elapsed_s + dt_s
@@ -182,7 +181,7 @@ class WaypointTask(NavTask):
 class LoiterTask(NavTask):
     """NAV_LOITER_UNLIM (hold_s None) and NAV_LOITER_TIME: go to the point, then hold there."""
 
-    def __init__(self, item: MissionItem, leg: Leg, radius_m: float, hold_s: Optional[float]) -> None:
+    def __init__(self, item: MissionItem, leg: Leg, radius_m: float, hold_s: float | None) -> None:
         super().__init__(item, leg)
         self.radius_m, self.hold_s = radius_m, hold_s
         self._hold = _Timer()
@@ -224,7 +223,7 @@ class CircleTask(NavTask):
 class SurfaceTask(NavTask):
     """NAV_LAND: to the point at the current depth (when it has one), then straight up to the surface."""
 
-    def __init__(self, item: MissionItem, leg: Leg, ascent: Optional[Leg], radius_m: float) -> None:
+    def __init__(self, item: MissionItem, leg: Leg, ascent: Leg | None, radius_m: float) -> None:
         super().__init__(item, leg)
         self.ascent, self.radius_m = ascent, radius_m
 
@@ -347,18 +346,18 @@ class DoTask(abc.ABC):
         return self.item.seq
 
     @abc.abstractmethod
-    def update(self, s: Situation, nav: Optional[NavTask]) -> bool:
+    def update(self, s: Situation, nav: NavTask | None) -> bool:
         """True once the command is done."""
 
 
 class Immediate(DoTask):
     """A do command whose effect is applied when it starts (DO_CHANGE_SPEED, DO_SET_HOME), or one to skip."""
 
-    def __init__(self, item: MissionItem, skip_text: Optional[str] = None) -> None:
+    def __init__(self, item: MissionItem, skip_text: str | None = None) -> None:
         super().__init__(item)
         self.skip_text = skip_text
 
-    def update(self, s: Situation, nav: Optional[NavTask]) -> bool:
+    def update(self, s: Situation, nav: NavTask | None) -> bool:
         return True
 
 
@@ -367,12 +366,12 @@ class ConditionDelay(DoTask):
         super().__init__(item)
         self._timer = _Timer()
 
-    def update(self, s: Situation, nav: Optional[NavTask]) -> bool:
+    def update(self, s: Situation, nav: NavTask | None) -> bool:
         return self._timer.run(s.dt_s) > self.item.param1
 
 
 class ConditionDistance(DoTask):
-    def update(self, s: Situation, nav: Optional[NavTask]) -> bool:
+    def update(self, s: Situation, nav: NavTask | None) -> bool:
         return nav is not None and _distance(s.position_m, nav.destination_m) < self.item.param1
 
 
@@ -383,7 +382,7 @@ class ConditionYaw(DoTask):
         super().__init__(item)
         self.heading_rad, self.rate_rads = heading_rad, rate_rads
 
-    def update(self, s: Situation, nav: Optional[NavTask]) -> bool:
+    def update(self, s: Situation, nav: NavTask | None) -> bool:
         return abs(wrap_pi(s.heading_rad - self.heading_rad)) <= YAW_TOLERANCE_RAD
 
 
@@ -397,7 +396,7 @@ class SetHome:
     home_m: Vec3
 
 
-Effect = Union[SetSpeed, SetHome, None]
+Effect = SetSpeed | SetHome | None
 
 
 def condition_yaw(item: MissionItem, yaw_target_rad: float, default_rate_rads: float) -> ConditionYaw:
@@ -439,7 +438,7 @@ def start_do(item: MissionItem, ctx: StartContext, yaw_target_rad: float,
     return Immediate(item, f"Skipping invalid cmd #{cmd}"), None
 
 
-def check_runnable(item: MissionItem, origin: Optional[GlobalOrigin], limits: TargetLimits) -> Optional[str]:
+def check_runnable(item: MissionItem, origin: GlobalOrigin | None, limits: TargetLimits) -> str | None:
     """None if AUTO could start the item as it stands, else why not (for the AUTO refusal)."""
     cmd = item.command
     if cmd not in RUNNABLE:

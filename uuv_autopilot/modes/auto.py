@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Optional, Union
 
 from protocols.ardusub import Mode, Severity
 from protocols.mission import MissionCmd, MissionState, is_nav_command
@@ -91,7 +90,7 @@ class MissionPlan:
     """
 
     mission: Mission
-    origin: Optional[GlobalOrigin]
+    origin: GlobalOrigin | None
     limits: TargetLimits
     home_ned_m: Vec3 = (0.0, 0.0, 0.0)
     settings: AutoSettings = field(default_factory=AutoSettings)
@@ -124,14 +123,14 @@ class MissionFinished:
     last_seq: int
 
 
-AutoEvent = Union[ItemReached, CurrentItem, MissionText, HomeSet, MissionFinished]
+AutoEvent = ItemReached | CurrentItem | MissionText | HomeSet | MissionFinished
 
 
-def auto_refusal(plan: Optional[MissionPlan]) -> Optional[Refusal]:
+def auto_refusal(plan: MissionPlan | None) -> Refusal | None:
     """Why AUTO cannot fly this plan (no mission, or no item it could start), None if it can."""
     if plan is None or not plan.mission.present:
         return Refusal("AUTO: no mission: upload one first")
-    first: Optional[tuple[int, str]] = None
+    first: tuple[int, str] | None = None
     for item in plan.mission.items[FIRST_ITEM:]:
         if item.command == MissionCmd.DO_JUMP:
             continue
@@ -179,12 +178,12 @@ class AutoMode(FlightMode):
         self._leg: Leg = HoldLeg(tuple(pose.position_ned_m), self._path())
         self._yaw_t = heading(pose.q)
         self._yaw_rate = 0.0
-        self._yaw_override: Optional[ConditionYaw] = None
-        self._nav: Optional[NavTask] = None
-        self._do: Optional[DoTask] = None
-        self._last_do_seq: Optional[int] = None
+        self._yaw_override: ConditionYaw | None = None
+        self._nav: NavTask | None = None
+        self._do: DoTask | None = None
+        self._last_do_seq: int | None = None
         self._do_all_done = False
-        self._previous_leg_start: Optional[Vec3] = None
+        self._previous_leg_start: Vec3 | None = None
         start = self._current
         self._state = MissionState.ACTIVE
         if start == FIRST_ITEM:
@@ -252,7 +251,7 @@ class AutoMode(FlightMode):
             settings=self.plan.settings,
         )
 
-    def _next_nav(self, after_seq: int) -> Optional[MissionItem]:
+    def _next_nav(self, after_seq: int) -> MissionItem | None:
         """The next navigation item after after_seq, jumps followed but not counted (AP_Mission::get_next_nav_cmd)."""
         index = after_seq + 1
         while True:
@@ -365,7 +364,7 @@ class AutoMode(FlightMode):
         self._say(Severity.INFO, "Mission complete, holding position")
         self._events.append(MissionFinished(self._current))
 
-    def _steer_yaw(self, path_heading: Optional[float], path_rate: float, dt_s: float) -> None:
+    def _steer_yaw(self, path_heading: float | None, path_rate: float, dt_s: float) -> None:
         """psi_t toward CONDITION_YAW's heading at its rate, else along the path, else held."""
         if self._yaw_override is not None:
             error = wrap_pi(self._yaw_override.heading_rad - self._yaw_t)

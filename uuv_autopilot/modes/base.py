@@ -32,7 +32,6 @@ import abc
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Optional
 
 from protocols.ardusub import Mode
 from uuv_autopilot.gnc.attitude import from_euler, integrate, quat_mul, rotate, rotate_inverse, to_euler
@@ -288,7 +287,7 @@ class TargetPose:
             self.q_t = integrate(self.q_t, w, dt_s)
 
 
-def override_axes(*, X=None, Y=None, Z=None, K=None, M=None, N=None) -> tuple[Optional[float], ...]:
+def override_axes(*, X=None, Y=None, Z=None, K=None, M=None, N=None) -> tuple[float | None, ...]:
     """A wrench_override with the given axes set (N, N m, body) and the rest left to the law."""
     return (X, Y, Z, K, M, N)
 

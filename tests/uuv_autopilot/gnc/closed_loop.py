@@ -14,10 +14,10 @@ import numpy as np
 from uuv_autopilot.gnc.attitude import from_axis_angle, quat_mul, rotate_inverse
 from uuv_autopilot.gnc.control import TrackingLaw
 from uuv_autopilot.gnc.controller import Controller, ControllerSettings
-from uuv_autopilot.gnc.reference_attitude import AttitudeReferenceState
-from uuv_autopilot.gnc.reference_position import PositionReferenceState
 from uuv_autopilot.gnc.dynamics import make_derivative, make_rk4
 from uuv_autopilot.gnc.model import Model
+from uuv_autopilot.gnc.reference_attitude import AttitudeReferenceState
+from uuv_autopilot.gnc.reference_position import PositionReferenceState
 from uuv_autopilot.gnc.vec import cross3
 
 NO_CURRENT = (0.0, 0.0, 0.0)
@@ -39,7 +39,7 @@ class Flown:
     gain_clamped: bool
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _controller(law: TrackingLaw) -> Controller:
     # a period short enough that the sampled-law clamp of W' (WShape.for_sample_time) never applies
     return Controller(law.model, ControllerSettings(dt_s=1e-9, gains=law.gains))

@@ -5,9 +5,10 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
-
 from closed_loop import Reference, continuous_rk4_step, coupled_model, flown, law_inputs, paper_model
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
 from uuv_autopilot.gnc.adaptation import AdaptiveLaw, AdaptiveState, DeadZone
 from uuv_autopilot.gnc.attitude import from_axis_angle
 from uuv_autopilot.gnc.control import TrackingGains, TrackingLaw

@@ -5,14 +5,28 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
-
 from closed_loop import (
-    ConstantReference, Reference, closed_loop_derivative, continuous_rk4_step, coupled_model,
-    flown, law_inputs, paper_model, simulate_continuous, simulate_sampled,
+    ConstantReference,
+    Reference,
+    closed_loop_derivative,
+    continuous_rk4_step,
+    coupled_model,
+    flown,
+    law_inputs,
+    paper_model,
+    simulate_continuous,
+    simulate_sampled,
 )
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
 from uuv_autopilot.gnc.attitude import (
-    error_angle, error_quaternion, from_axis_angle, omega_from_quat_derivative, quat_mul, rotate_inverse,
+    error_angle,
+    error_quaternion,
+    from_axis_angle,
+    omega_from_quat_derivative,
+    quat_mul,
+    rotate_inverse,
 )
 from uuv_autopilot.gnc.control import TrackingGains, TrackingLaw
 from uuv_autopilot.gnc.lyapunov_w import WKind, WShape

@@ -6,7 +6,7 @@ import math
 import pytest
 
 from uuv_autopilot.gnc.allocation import Allocator
-from uuv_autopilot.gnc.controller import (AdaptationSettings, Controller, ControllerSettings, Setpoint)
+from uuv_autopilot.gnc.controller import AdaptationSettings, Controller, ControllerSettings, Setpoint
 from uuv_autopilot.gnc.dynamics import make_rk4
 from uuv_autopilot.gnc.model import Model
 from uuv_autopilot.gnc.reference_attitude import AttitudeTarget

@@ -8,12 +8,11 @@ import random
 
 import numpy as np
 import pytest
+from nav_runs import consistency_vehicle, fly, nees_runs, true_error
 from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
 
-from nav_runs import consistency_vehicle, fly, nees_runs, true_error
 from sitl.sensors import Dvl, FaultKind, SensorFault, SensorId, TrueMotion
-from uuv_autopilot.vehicles.sensors import DvlConfig
 from uuv_autopilot.gnc.attitude import error_angle, from_axis_angle, quat_conj, quat_mul, rotate, rotate_inverse
 from uuv_autopilot.gnc.estimator import (
     Aid,
@@ -26,6 +25,7 @@ from uuv_autopilot.gnc.estimator import (
     gps_model,
     heading_model,
 )
+from uuv_autopilot.vehicles.sensors import DvlConfig
 
 G = 9.81
 FIELD_NED = (24.0, 4.8, 40.0)
@@ -239,7 +239,7 @@ def test_variance_ratios_are_the_root_of_nis_over_the_gate():
 def test_error_state_reset_keeps_the_quaternion_unit():
     f = aligned(q=tuple(Rotation.from_rotvec([0.4, 0.1, -1.0]).as_quat(scalar_first=True)),
                 config=declination(EstimatorConfig()))
-    for k in range(2000):
+    for _k in range(2000):
         f.propagate(time_s=f.time_s + 0.0025, accel_ms2=(0.01, 0.0, -G), gyro_rads=(0.2, -0.1, 0.3))
         f.update_heading(time_s=f.time_s, field_ut=rotate_inverse(f.q, FIELD_NED))
         f.update_dvl(time_s=f.time_s, velocity_ms=(0.0, 0.0, 0.0), sigma_ms=(0.01,) * 3)

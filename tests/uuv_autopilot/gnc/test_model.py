@@ -4,9 +4,10 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
-
 from closed_loop import paper_model
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
 from uuv_autopilot.gnc.attitude import rotation_matrix
 from uuv_autopilot.gnc.model import Model
 
@@ -164,7 +165,7 @@ def test_m_inv_of_a_singular_m_says_what_is_wrong():
         W=0.0, B=0.0, r_g=(0.0, 0.0, 0.0), r_b=(0.0, 0.0, 0.0),
     )
     with pytest.raises(ValueError, match="positive definite"):
-        model.M_inv
+        _ = model.M_inv
     with pytest.raises(ValueError, match="positive definite"):
         model.inverse_mass_times((1.0,) * 6)
 

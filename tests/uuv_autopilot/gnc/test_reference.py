@@ -4,10 +4,11 @@ paper's angle-axis attitude generator and the general quaternion generator."""
 import math
 
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from uuv_autopilot.gnc import attitude as att
 from tools.square_wave import PAPER_AXIS, paper_angle_target_rad, paper_position_target_m, square_wave
+from uuv_autopilot.gnc import attitude as att
 from uuv_autopilot.gnc.reference_attitude import (
     AngleAxisReference,
     AttitudeReference,

@@ -5,9 +5,10 @@ import itertools
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
-
 from closed_loop import coupled_model, paper_model
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
 from uuv_autopilot.gnc.regressor import ALL_GROUPS, ParameterGroup, Regressor
 
 settings.register_profile("regressor", deadline=None, max_examples=40)
