@@ -150,8 +150,9 @@ def test_every_command_is_acknowledged_with_the_right_result(stack_factory):
     assert version.capabilities & 8192 and version.flight_sw_version >> 24 == 4
     assert gcs.command(520, 1) == ACCEPTED
     gcs.wait("AUTOPILOT_VERSION")
-    assert gcs.command(512, 242) == DENIED  # HOME_POSITION before an origin exists
-    gcs.wait_text("No global origin")
+    assert gcs.command(512, 242) == ACCEPTED  # HOME_POSITION: the default --home is the origin from boot
+    home = gcs.wait("HOME_POSITION")
+    assert (home.latitude, home.longitude) == (634540000, 103760000)
     gcs.mav.set_gps_global_origin_send(gcs.m.target_system, 473977420, 85455940, 400000, 0)
     origin = gcs.wait("GPS_GLOBAL_ORIGIN")
     assert (origin.latitude, origin.longitude) == (473977420, 85455940)
