@@ -33,21 +33,19 @@ import signal
 import socket
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from datetime import datetime
 
 from protocols.canbus import add_bus_arguments, bus_configs_from_args, open_bus
 from protocols.dronecan import ESC_COMMAND_TIMEOUT_S, ESC_STATUS_RATE_HZ
-from protocols.dronecan_frames import CanFrame, Reassembler
-from protocols.dronecan_messages import RAW_COMMAND
-from protocols.errors import ConfigError, ProtocolError, UuvError
+from protocols.errors import ConfigError, UuvError
 from protocols.home import DEFAULT_HOME, home_argument
 from protocols.simlink import DEFAULT_SIM_HOST, DEFAULT_SIM_PORT, OdometryEncoder, SimState, time_usec_from_s
+from sitl.bus_tap import BusTap, FrameDropFilter
 from sitl.clock import LockstepGate, LockstepPhase, RealTimeClock
 from sitl.esc_node import EscNodes, ThrusterState
 from sitl.physics import (
     Failure,
-    FrameDropFilter,
     NoiseSigmas,
     Plant,
     PlantConfig,
@@ -72,42 +70,6 @@ RESYNC_QUIET_S = 0.02
 #: longest single wait, so that a signal is acted on promptly
 MAX_WAIT_S = 0.1
 OVERRUN_REPORT_PERIOD_S = 10.0
-
-
-class BusTap:
-    """What the ESC nodes hear of the bus: frames from other nodes may be lost.
-
-    The ESC nodes' port (``protocols.canbus.CanPort``, ``admit``) shows it every frame
-    from another node, the plant's own echoes and non-DroneCAN frames already dropped,
-    and records each one, lost or not. A frame goes first to a RawCommand watcher (the
-    simulator's own view of the bus, which drives lockstep), then to the seeded loss
-    filter (the fault: the ESCs miss it). The plant's own frames never reach it, so
-    they draw no random number and their timing cannot disturb the seeded loss
-    sequence. A malformed RawCommand is counted in ``protocol_errors`` (its text in
-    ``last_protocol_error``), as the nodes count theirs.
-    """
-
-    def __init__(self, on_raw_command: Callable[[float], None], drop: FrameDropFilter | None = None) -> None:
-        self._watch = Reassembler((RAW_COMMAND,))
-        self._on_raw_command = on_raw_command
-        self._drop = drop
-        self.raw_commands = 0
-        self.protocol_errors = 0
-        self.last_protocol_error: str | None = None
-
-    def __call__(self, frame: CanFrame) -> bool:
-        """True when the ESCs receive ``frame``."""
-        now = time.monotonic()
-        try:
-            transfer = self._watch.push(frame.can_id, frame.data, now)
-        except ProtocolError as ex:
-            self.protocol_errors += 1
-            self.last_protocol_error = str(ex)
-            transfer = None
-        if transfer is not None:
-            self.raw_commands += 1
-            self._on_raw_command(now)
-        return self._drop is None or self._drop.keep()
 
 
 class EscReadings:

@@ -211,25 +211,6 @@ class StateNoise:
         return x + q + nu
 
 
-class FrameDropFilter:
-    """Seeded Bernoulli loss of received CAN frames: ``keep()`` is False with probability ``rate``."""
-
-    def __init__(self, rate: float, rng: Rng) -> None:
-        if not 0.0 <= rate < 1.0:
-            raise ValueError(f"CAN frame drop rate must be in [0, 1), e.g. 0.2, got {rate!r}")
-        self.rate = float(rate)
-        self._rng = rng
-        self.dropped = 0
-        self.kept = 0
-
-    def keep(self) -> bool:
-        if self.rate and self._rng.random() < self.rate:
-            self.dropped += 1
-            return False
-        self.kept += 1
-        return True
-
-
 def _wrench_function(b_rows: Sequence[Sequence[float]]):
     """tau = B f over B's non-zero entries only (a thruster layout's B is half zeros); it runs every physics step."""
     rows = tuple(tuple((j, float(c)) for j, c in enumerate(row) if c != 0.0) for row in b_rows)

@@ -38,6 +38,7 @@ EDGE = {
     "sitl": (
         ("clock", "wall-clock pacing and lockstep gate"),
         ("esc_node", "DroneCAN ESC nodes on the CAN bus"),
+        ("bus_tap", "what the ESC nodes hear of the CAN bus, stamped on the wall clock"),
         ("simlink_sender", "ODOMETRY over UDP"),
         ("truth_log", "writes the truth log to disk"),
         ("*link*", "links"),

@@ -11,8 +11,7 @@ import pytest
 from protocols.canbus import CanPort
 from protocols.dronecan import AUTOPILOT_NODE_ID, message_frames, raw_command_frames
 from protocols.dronecan_messages import NodeHealth, NodeMode, NodeStatus
-from sitl.main import BusTap
-from sitl.physics import FrameDropFilter
+from sitl.bus_tap import BusTap, FrameDropFilter
 
 ESC_IDS = (20, 21)
 
@@ -93,3 +92,13 @@ def test_a_malformed_raw_command_is_counted_and_its_frames_still_reach_the_escs(
     send(autopilot, [first, type(second)(second.can_id, corrupt), third])
     assert len(drain(port)) == 3
     assert (tap.raw_commands, tap.protocol_errors) == (0, 1) and "CRC" in tap.last_protocol_error
+
+
+def test_frame_drop_filter_drops_the_given_fraction_reproducibly():
+    f1, f2 = FrameDropFilter(0.2, random.Random(5)), FrameDropFilter(0.2, random.Random(5))
+    k1 = [f1.keep() for _ in range(10000)]
+    assert k1 == [f2.keep() for _ in range(10000)]
+    assert f1.dropped / 10000 == pytest.approx(0.2, abs=0.02)
+    assert all(FrameDropFilter(0.0, random.Random(5)).keep() for _ in range(100))
+    with pytest.raises(ValueError, match=r"\[0, 1\)"):
+        FrameDropFilter(1.0, random.Random(5))

@@ -13,7 +13,6 @@ from scipy.spatial.transform import Rotation
 from sitl.physics import (
     REST_STATE,
     Failure,
-    FrameDropFilter,
     NoiseSigmas,
     Plant,
     PlantConfig,
@@ -254,16 +253,6 @@ def test_state_noise_is_seeded_and_has_the_given_spread():
     assert np.std(2.0 * draws[:, 4]) == pytest.approx(0.01, rel=0.1)
     assert np.allclose(np.linalg.norm(draws[:, 3:7], axis=1), 1.0)
     assert StateNoise(NoiseSigmas(), random.Random(3)).apply(s) == s
-
-
-def test_frame_drop_filter_drops_the_given_fraction_reproducibly():
-    f1, f2 = FrameDropFilter(0.2, random.Random(5)), FrameDropFilter(0.2, random.Random(5))
-    k1 = [f1.keep() for _ in range(10000)]
-    assert k1 == [f2.keep() for _ in range(10000)]
-    assert f1.dropped / 10000 == pytest.approx(0.2, abs=0.02)
-    assert all(FrameDropFilter(0.0, random.Random(5)).keep() for _ in range(100))
-    with pytest.raises(ValueError, match=r"\[0, 1\)"):
-        FrameDropFilter(1.0, random.Random(5))
 
 
 def test_simulation_time_is_steps_times_h_without_accumulated_rounding():
