@@ -30,14 +30,13 @@ import difflib
 import enum
 import math
 import struct
-import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 from protocols.ardusub import ArmingCheck, FsGcsAction, FsPilotAction, StreamGroup
 from protocols.errors import ConfigError
-from uuv_autopilot.atomic_file import atomic_write
+from uuv_autopilot.atomic_file import atomic_write, checked_lines, with_crc_trailer
 from uuv_autopilot.gnc.lyapunov_w import WKind
 from uuv_autopilot.gnc.regressor import ParameterGroup
 from uuv_autopilot.mavlink_messages import ParamRequestRead, ParamSet
@@ -392,8 +391,7 @@ class ParamStore:
             if v != d.default:
                 lines.append(f"{d.name},{v!r}")
         lines.extend(f"{k},{v}" for k, v in sorted(self._foreign.items()))
-        body = ("\n".join(lines) + "\n").encode("ascii")
-        return body + f"# crc32 {zlib.crc32(body):08x}\n".encode("ascii")
+        return with_crc_trailer(lines)
 
     def _load(self, path: Path) -> None:
         fix = f"fix or delete {path} to start with defaults"
@@ -401,17 +399,8 @@ class ParamStore:
             data = path.read_bytes()
         except OSError as ex:
             raise ConfigError(f"cannot read parameter file {path}: {ex}") from ex
-        body, sep, trailer = data.rpartition(b"# crc32 ")
-        try:
-            crc_ok = sep and int(trailer.strip(), 16) == zlib.crc32(body) and trailer.endswith(b"\n")
-        except ValueError:
-            crc_ok = False
-        if not crc_ok:
-            raise ConfigError(f"parameter file {path} is corrupt (CRC trailer missing or wrong): {fix}")
-        text = body.decode("ascii", errors="replace").splitlines()
-        if not text or text[0] != FILE_HEADER:
-            raise ConfigError(f"parameter file {path} lacks the header {FILE_HEADER!r}: {fix}")
-        for lineno, line in enumerate(text[1:], start=2):
+        lines = checked_lines(data, path=path, what="parameter file", header=FILE_HEADER, fix=fix)
+        for lineno, line in enumerate(lines, start=2):
             name, comma, raw = line.partition(",")
             if not comma or not name:
                 raise ConfigError(f"{path}:{lineno}: expected NAME,VALUE, got {line!r}: {fix}")

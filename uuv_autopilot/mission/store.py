@@ -18,11 +18,10 @@ refusing to start. No file means no mission.
 
 from __future__ import annotations
 
-import zlib
 from pathlib import Path
 
 from protocols.errors import ConfigError
-from uuv_autopilot.atomic_file import atomic_write
+from uuv_autopilot.atomic_file import atomic_write, checked_lines, with_crc_trailer
 from uuv_autopilot.mission.items import Mission, MissionItem
 
 FILE_HEADER = "# uuv-autopilot mission v1"
@@ -36,25 +35,15 @@ def encode_mission(mission: Mission) -> bytes:
     lines = [FILE_HEADER]
     for it in mission.items:
         lines.append(",".join(repr(getattr(it, c)) if c not in _INTS else str(getattr(it, c)) for c in COLUMNS))
-    body = ("\n".join(lines) + "\n").encode("ascii")
-    return body + f"# crc32 {zlib.crc32(body):08x}\n".encode("ascii")
+    return with_crc_trailer(lines)
 
 
 def decode_mission(data: bytes, path: Path | str) -> Mission:
     """The mission a file's bytes hold; ConfigError naming path and the fix if they are damaged."""
     fix = f"restore {path} from a backup, or delete it to start with no mission"
-    body, sep, trailer = data.rpartition(b"# crc32 ")
-    try:
-        crc_ok = bool(sep) and trailer.endswith(b"\n") and int(trailer.strip(), 16) == zlib.crc32(body)
-    except ValueError:
-        crc_ok = False
-    if not crc_ok:
-        raise ConfigError(f"mission file {path} is corrupt (CRC trailer missing or wrong): {fix}")
-    lines = body.decode("ascii", errors="replace").splitlines()
-    if not lines or lines[0] != FILE_HEADER:
-        raise ConfigError(f"mission file {path} lacks the header {FILE_HEADER!r}: {fix}")
+    lines = checked_lines(data, path=path, what="mission file", header=FILE_HEADER, fix=fix)
     items = []
-    for lineno, line in enumerate(lines[1:], start=2):
+    for lineno, line in enumerate(lines, start=2):
         fields = line.split(",")
         if len(fields) != len(COLUMNS):
             raise ConfigError(f"{path}:{lineno}: expected {len(COLUMNS)} values ({','.join(COLUMNS)}), "
