@@ -185,7 +185,8 @@ class Frame(enum.IntEnum):
     BODY_FRD = 12
 
 
-LOCAL_FRAMES = frozenset({Frame.LOCAL_NED, Frame.LOCAL_OFFSET_NED, Frame.BODY_NED, Frame.BODY_OFFSET_NED, Frame.BODY_FRD})
+LOCAL_FRAMES = frozenset(
+    {Frame.LOCAL_NED, Frame.LOCAL_OFFSET_NED, Frame.BODY_NED, Frame.BODY_OFFSET_NED, Frame.BODY_FRD})
 OFFSET_FRAMES = frozenset({Frame.LOCAL_OFFSET_NED, Frame.BODY_NED, Frame.BODY_OFFSET_NED, Frame.BODY_FRD})
 HEADING_ROTATED_FRAMES = frozenset({Frame.BODY_NED, Frame.BODY_OFFSET_NED, Frame.BODY_FRD})
 GLOBAL_AMSL_FRAMES = frozenset({Frame.GLOBAL, Frame.GLOBAL_INT})
@@ -217,7 +218,8 @@ def local_frame_position(frame: Frame, position: Vec3, current_ned_m: Vec3,
     """The LOCAL_NED position a local-frame position means: BODY frames rotate it by the heading, offset frames
     add the current position (spec: Local frames). A depth-only target's depth is this position's z for (0, 0, z)."""
     _check_local(frame)
-    p = _rotate_by_heading(heading_rad, position) if frame in HEADING_ROTATED_FRAMES else tuple(float(c) for c in position)
+    p = (_rotate_by_heading(heading_rad, position) if frame in HEADING_ROTATED_FRAMES
+         else tuple(float(c) for c in position))
     if frame in OFFSET_FRAMES:
         return (p[0] + current_ned_m[0], p[1] + current_ned_m[1], p[2] + current_ned_m[2])
     return p

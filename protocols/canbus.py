@@ -101,7 +101,8 @@ def _check_multicast_group(channel: str, origin: str) -> None:
     try:
         address = ipaddress.ip_address(channel)
     except ValueError:
-        raise ConfigError(f"udp_multicast channel must be an IPv6 multicast group, got {channel!r} ({origin})") from None
+        raise ConfigError(
+            f"udp_multicast channel must be an IPv6 multicast group, got {channel!r} ({origin})") from None
     if address.version != 6 or not address.is_multicast or (address.packed[1] & 0x0F) != 1:
         raise ConfigError(
             f"udp_multicast channel {channel} ({origin}) would leave this host; use an interface-local "

@@ -49,7 +49,8 @@ def parse_home(text: str) -> HomeLocation:
     try:
         values = [float(p) for p in parts]
     except ValueError:
-        raise ConfigError(f"--home {text!r}: LAT,LON,ALT[,HEADING] must be numbers, e.g. {DEFAULT_HOME.flag()}") from None
+        raise ConfigError(
+            f"--home {text!r}: LAT,LON,ALT[,HEADING] must be numbers, e.g. {DEFAULT_HOME.flag()}") from None
     if len(values) == 3:
         values.append(0.0)
     return HomeLocation(*values)

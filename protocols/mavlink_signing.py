@@ -42,6 +42,7 @@ def read_key_file(path: Path | str) -> bytes:
     except ValueError:
         key = b""
     if len(key) != KEY_BYTES:
-        raise ConfigError(f"signing key file {path} must hold 32 raw bytes or 64 hex digits, it holds {len(data)} bytes")
+        raise ConfigError(
+            f"signing key file {path} must hold 32 raw bytes or 64 hex digits, it holds {len(data)} bytes")
     return key
 

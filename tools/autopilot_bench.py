@@ -54,8 +54,10 @@ def loop_iteration_cost(
     gcs = GroundStation(["udpin:127.0.0.1:0"], store, 0.0)
     esc_indices = tuple(t.esc_index for t in v.vehicle.thrusters)
     escs = EscNodes(esc_bus, esc_indices=esc_indices,
-                    state_provider=lambda i: ThrusterState(rpm=1000.0, voltage_v=16.0, current_a=2.0, temperature_k=300.0))
-    link = CanLink(ap_bus, esc_count=max(esc_indices) + 1, outputs=[(t.esc_index, t.curve) for t in v.vehicle.thrusters])
+                    state_provider=lambda i: ThrusterState(rpm=1000.0, voltage_v=16.0, current_a=2.0,
+                                                           temperature_k=300.0))
+    link = CanLink(ap_bus, esc_count=max(esc_indices) + 1,
+                   outputs=[(t.esc_index, t.curve) for t in v.vehicle.thrusters])
     ap = Autopilot(vehicle=v, params=store, gcs=gcs, sim=sim, can=link,
                    clock=LockstepClock(now=time.monotonic), rate_hz=rate_hz)
     encoder = OdometryEncoder()

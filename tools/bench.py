@@ -477,7 +477,8 @@ def latency_figures(*, samples: int = 50) -> list[Figure]:
     if len(lat_ms) < (1 if QUICK else max(3, n // 2)):
         raise RuntimeError(f"only {len(lat_ms)} of {n} targets measured ({unsteady} with the thrust still moving)")
     out = [
-        Figure("latency", f"GCS target -> first RawCommand reflecting it, 100 Hz real time, p50 ({len(lat_ms)} targets)",
+        Figure("latency",
+               f"GCS target -> first RawCommand reflecting it, 100 Hz real time, p50 ({len(lat_ms)} targets)",
                _p(lat_ms, 0.5), "ms"),
         Figure("latency", "GCS target -> first RawCommand reflecting it, 100 Hz real time, p99",
                _p(lat_ms, 0.99), "ms", "<= 11 ms (one period + 1 ms)"),
@@ -492,7 +493,8 @@ def latency_figures(*, samples: int = 50) -> list[Figure]:
 
 
 def autopilot_figures() -> list[Figure]:
-    """One whole autopilot loop iteration (tools.autopilot_bench), and the autopilot's own LOOP_US in a running stack."""
+    """One whole autopilot loop iteration (tools.autopilot_bench), and the autopilot's own LOOP_US in a running
+    stack."""
     from tools.autopilot_bench import loop_iteration_cost
 
     out = []

@@ -133,8 +133,8 @@ def _cmd_goto(gcs: GcsClient, args) -> int:
 
     def progress(p: MotionProgress) -> None:
         yaw_txt = f"  yaw err {p.attitude_error_deg:5.1f} deg" if p.attitude_error_deg is not None else ""
-        throttle(f"  t+{p.elapsed_s:6.1f} s  NED {_fmt_vec(p.position_ned_m)} m  distance {p.distance_m:6.2f} m{yaw_txt}",
-                 force=p.reached)
+        throttle(f"  t+{p.elapsed_s:6.1f} s  NED {_fmt_vec(p.position_ned_m)} m"
+                 f"  distance {p.distance_m:6.2f} m{yaw_txt}", force=p.reached)
 
     print(f"goto {args.n:g} {args.e:g} {args.d:g} ({frame.name}"
           f"{f', yaw {args.yaw:g} deg' if yaw is not None else ''}), tolerance {args.tolerance:g} m")
@@ -334,7 +334,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--rate", type=float, default=None, help="target stream rate, Hz (default: the scenario's)")
     r.add_argument("--duration", type=float, default=None, help="vehicle seconds (default: the scenario's)")
     r.add_argument("--option", action="append", metavar="KEY=VALUE", help="a scenario option (see --list)")
-    r.add_argument("--csv", default=None, help="record sent targets and vehicle reports to this CSV (uuv-plot reads it)")
+    r.add_argument("--csv", default=None,
+                   help="record sent targets and vehicle reports to this CSV (uuv-plot reads it)")
     r.add_argument("--no-arm", action="store_true", help="do not arm (fail if disarmed)")
     r.add_argument("--no-params", action="store_true",
                    help="do not set the scenario's parameters (paper: lifts the reference-model limits)")

@@ -350,9 +350,11 @@ def report(m: Metrics) -> str:
     if m.cycles:
         lines.append("  cycle  start s  rms|x~| m  max|x~| m  rms ang deg  max ang deg  max|tau|   sat %")
         for c in m.cycles:
-            lines.append(f"  {c.cycle:5d}  {c.start_s:7.1f}  {c.rms_position_error_m:9.4f}  {c.max_position_error_m:9.4f}"
+            sat_pct = None if c.saturation_fraction is None else 100 * c.saturation_fraction
+            lines.append(f"  {c.cycle:5d}  {c.start_s:7.1f}  {c.rms_position_error_m:9.4f}"
+                         f"  {c.max_position_error_m:9.4f}"
                          f"  {c.rms_attitude_error_deg:11.3f}  {c.max_attitude_error_deg:11.3f}"
-                         f"  {_fmt(c.max_abs_tau, '8.1f'):>8}  {_fmt(None if c.saturation_fraction is None else 100 * c.saturation_fraction, '6.1f'):>6}")
+                         f"  {_fmt(c.max_abs_tau, '8.1f'):>8}  {_fmt(sat_pct, '6.1f'):>6}")
     return "\n".join(lines)
 
 

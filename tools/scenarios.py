@@ -200,7 +200,8 @@ def paper(*, rate_hz: float = 10.0, duration_s: float = 200.0, bandwidth_rads: f
     table = []
     for k in range(n + 1):
         att = attitude.attitude(ang)
-        table.append(TrajectorySample(pos.x_d, pos.v_d, pos.a_d, att.q_d, att.omega_d))  # omega_d: D frame = body of q_d
+        # omega_d: D frame = body of q_d
+        table.append(TrajectorySample(pos.x_d, pos.v_d, pos.a_d, att.q_d, att.omega_d))
         t = k * dt
         x_t = paper_position_target_m(t, direction=direction, high_m=high_m, period_s=period_s)
         pos = position.step(pos, target=PositionTarget(x_t))
@@ -281,7 +282,8 @@ def roll180(*, rate_hz: float = 10.0, settle_s: float = 2.0, ramp_s: float = 12.
             b, db, _ = quintic((t_s - t_down) / ramp_s)
             b, db = 1.0 - b, -db
         phi = math.pi * b
-        return TrajectorySample(ZERO3, ZERO3, ZERO3, from_axis_angle((1.0, 0.0, 0.0), phi), (math.pi * db / ramp_s, 0.0, 0.0))
+        return TrajectorySample(ZERO3, ZERO3, ZERO3, from_axis_angle((1.0, 0.0, 0.0), phi),
+                                (math.pi * db / ramp_s, 0.0, 0.0))
 
     # the quintic's peak rate is 1.875 pi / ramp_s: let the autopilot's attitude reference pass it through
     peak_deg_s = math.degrees(1.875 * math.pi / ramp_s)
@@ -354,12 +356,14 @@ def lawnmower(*, rate_hz: float = 10.0, leg_m: float = 20.0, spacing_m: float = 
             return 0.0, 0.0, 0.0
         if t < ramp_s:
             u = t / ramp_s
-            return speed * ramp_s * (u ** 3 - 0.5 * u ** 4), speed * (3 * u * u - 2 * u ** 3), speed * 6 * u * (1 - u) / ramp_s
+            return (speed * ramp_s * (u ** 3 - 0.5 * u ** 4), speed * (3 * u * u - 2 * u ** 3),
+                    speed * 6 * u * (1 - u) / ramp_s)
         if t < ramp_s + cruise_s:
             return speed * ramp_s / 2.0 + speed * (t - ramp_s), speed, 0.0
         if t < t_end:
             u = (t_end - t) / ramp_s
-            return total - speed * ramp_s * (u ** 3 - 0.5 * u ** 4), speed * (3 * u * u - 2 * u ** 3), -speed * 6 * u * (1 - u) / ramp_s
+            return (total - speed * ramp_s * (u ** 3 - 0.5 * u ** 4), speed * (3 * u * u - 2 * u ** 3),
+                    -speed * 6 * u * (1 - u) / ramp_s)
         return total, 0.0, 0.0
 
     def sample(t_s: float) -> TrajectorySample:
@@ -669,9 +673,10 @@ def summary(result: RunResult) -> str:
     ticks = result.ticks_sent + result.ticks_skipped
     speed = result.vehicle_duration_s / max(result.wall_duration_s, 1e-9)
     if ticks and result.ticks_skipped > 0.05 * ticks and speed > 1.5:
-        lines.append(f"  {100.0 * result.ticks_skipped / ticks:.0f} % of the target ticks were skipped: the vehicle ran "
-                     f"{speed:.1f}x real time and its telemetry comes on the wall clock; hold a lockstep stack to real "
-                     "time (uuv-sim --speed 1, uuv-plant --max-speed 1) to send every one")
+        lines.append(f"  {100.0 * result.ticks_skipped / ticks:.0f} % of the target ticks were skipped: "
+                     f"the vehicle ran {speed:.1f}x real time and its telemetry comes on the wall clock; "
+                     "hold a lockstep stack to real time (uuv-sim --speed 1, uuv-plant --max-speed 1) "
+                     "to send every one")
     if result.csv_path:
         lines.append(f"  log: {result.csv_path} (figures and per-cycle metrics: uuv-plot {result.csv_path})")
     return "\n".join(lines)

@@ -25,10 +25,11 @@ SET_POSITION_TARGET_LOCAL_NED and SET_ATTITUDE_TARGET. ``paper`` flies the
 section-4 study with the paper vehicle and its thruster model and ends with
 the per-cycle metrics of this run (from the controller log) next to the
 offline study with the same controller (``uuv-paper --autopilot``: the
-autopilot's parameters for the vehicle, its thrusters) and a figure of both. Scenarios pace their targets on the vehicle's telemetry
-time; in lockstep that is simulation time but the telemetry streams are paced
-by the wall clock, so a lockstep run faster than real time would skip target
-ticks: with ``--scenario`` a lockstep run is held to real time (``--speed 1``,
+autopilot's parameters for the vehicle, its thrusters) and a figure of both.
+Scenarios pace their targets on the vehicle's telemetry time; in lockstep
+that is simulation time but the telemetry streams are paced by the wall
+clock, so a lockstep run faster than real time would skip target ticks:
+with ``--scenario`` a lockstep run is held to real time (``--speed 1``,
 the plant's ``--max-speed``), which keeps lockstep's exact pairing of state
 and command through the machine's pauses.
 
@@ -102,8 +103,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mission", metavar="FILE",
                    help="autopilot mission file to keep across runs (default: a fresh one in the log folder)")
     p.add_argument("--home", type=home_argument, default=DEFAULT_HOME, metavar="LAT,LON,ALT[,HDG]",
-                   help=f"where the vehicle starts, as ArduPilot SITL's --home (default {DEFAULT_HOME.flag()}: the Trondheimsfjord "
-                   "off Munkholmen, sea level, heading north)")
+                   help=f"where the vehicle starts, as ArduPilot SITL's --home (default {DEFAULT_HOME.flag()}: "
+                   "the Trondheimsfjord off Munkholmen, sea level, heading north)")
     p.add_argument("--gcs-port", type=int, default=14550, metavar="PORT",
                    help="UDP port on 127.0.0.1 the autopilot sends to for your ground station (default 14550)")
     p.add_argument("--sim-port", type=int, default=0, metavar="PORT",
@@ -282,7 +283,8 @@ def stack_run_from_log(path: Path, offset_s: float, duration_s: float) -> StackR
 
 
 def paper_report(stack: Stack, scenario, result, rate_hz: float) -> str:
-    """Per-cycle metrics of the stack run vs the offline study with the same settings; figure + JSON in the log folder."""
+    """Per-cycle metrics of the stack run vs the offline study with the same settings; figure + JSON in the log
+    folder."""
     from tools import paper
     from tools.offline import Actuation, OfflineResult
     from uuv_autopilot.controller_log import read_log
@@ -416,7 +418,8 @@ def run_robustness(args: argparse.Namespace) -> int:
     log_dir = Path(args.log_dir) if args.log_dir else default_log_dir()
     passed = True
     for vehicle in [args.vehicle] if args.vehicle else ["bluerov2_heavy", "paper"]:
-        results = robustness.run_matrix(vehicle, log_dir / vehicle, say=lambda line: print(f"uuv-sim: {line}", flush=True))
+        results = robustness.run_matrix(vehicle, log_dir / vehicle,
+                                        say=lambda line: print(f"uuv-sim: {line}", flush=True))
         print(robustness.table(vehicle, results), flush=True)
         passed &= all(r.passed for r in results)
     print(f"uuv-sim: logs in {log_dir}/", flush=True)
@@ -475,7 +478,8 @@ def run(args: argparse.Namespace) -> int:
         print(banner(stack, args.gcs_port), flush=True)
         worker = None
         if scenario is not None:
-            worker = _ScenarioThread(scenario_port, scenario, args.depth, stack.log_dir / f"scenario-{scenario.name}.csv")
+            worker = _ScenarioThread(scenario_port, scenario, args.depth,
+                                     stack.log_dir / f"scenario-{scenario.name}.csv")
             worker.start()
             print(f"uuv-sim: flying scenario {scenario.name} ({scenario.duration_s:g} s)", flush=True)
         next_status = time.monotonic()

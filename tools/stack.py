@@ -245,7 +245,9 @@ def _set_pdeathsig() -> None:
         pass  # not Linux: the launcher's finally still stops the child
 
 
-def last_lines(path: Path, n: int = STDERR_TAIL_LINES, *, skip_prefix: str = "uuv-autopilot status ") -> tuple[str, ...]:
+def last_lines(
+    path: Path, n: int = STDERR_TAIL_LINES, *, skip_prefix: str = "uuv-autopilot status "
+) -> tuple[str, ...]:
     """The last n lines of a text file, without the autopilot's periodic status lines."""
     try:
         with open(path, "rb") as f:

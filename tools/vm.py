@@ -352,7 +352,8 @@ def _check_paths(cwd: Path, writable: Sequence[Path]) -> None:
         if not d.is_absolute() or not d.is_dir():
             raise ValueError(f"writable dir {d} must be an existing absolute directory on the host")
         if d == Path("/") or any(_under(d, p) for p in ("/dev", "/proc", "/sys", GUEST_JOB_DIR)):
-            raise ValueError(f"writable dir {d} cannot be shared: the guest owns that path; use a dir under /tmp or the repo")
+            raise ValueError(
+                f"writable dir {d} cannot be shared: the guest owns that path; use a dir under /tmp or the repo")
     if not cwd.is_absolute() or not cwd.is_dir():
         raise ValueError(f"cwd {cwd} must be an existing absolute directory on the host")
     hidden = next((p for p in GUEST_PRIVATE_DIRS if _under(cwd, p)), None)

@@ -90,7 +90,9 @@ class LinkSpec:
 class Signing:
     """MAVLink 2 signing state shared by every GcsLink of the process."""
 
-    def __init__(self, key: bytes | None = None, key_path: Path | str | None = None, wall_clock: Clock = time.time) -> None:
+    def __init__(
+        self, key: bytes | None = None, key_path: Path | str | None = None, wall_clock: Clock = time.time
+    ) -> None:
         self.state = mavlink.MAVLinkSigning()
         self.state.allow_unsigned_callback = lambda _mav, msg_id: msg_id in UNSIGNED_ACCEPTED
         self.key_path = Path(key_path) if key_path is not None else None
@@ -196,7 +198,8 @@ class LinkStats:
     send_errors: int = 0
 
     def dropped(self) -> int:
-        return sum(getattr(self, f.name) for f in fields(self) if f.name not in ("datagrams", "received", "sent", "send_errors"))
+        not_drops = ("datagrams", "received", "sent", "send_errors")
+        return sum(getattr(self, f.name) for f in fields(self) if f.name not in not_drops)
 
 
 def _is_loopback(host: str) -> bool:

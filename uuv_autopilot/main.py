@@ -94,15 +94,18 @@ def build_parser() -> argparse.ArgumentParser:
         description="Adaptive unit-quaternion 6-DOF UUV autopilot speaking MAVLink (ArduSub-compatible) "
         "and DroneCAN (thrusters).",
     )
-    p.add_argument("--vehicle", default="bluerov2_heavy", help="shipped vehicle name or a .toml path (default %(default)s)")
+    p.add_argument("--vehicle", default="bluerov2_heavy",
+                   help="shipped vehicle name or a .toml path (default %(default)s)")
     p.add_argument("--gcs", action="append", metavar="udpout:HOST:PORT|udpin:HOST:PORT",
                    help=f"a ground-station link; repeat for more (default {DEFAULT_GCS_LINK})")
-    p.add_argument("--sim-port", type=_port, default=DEFAULT_SIM_PORT, help="UDP port ODOMETRY arrives on (default %(default)s)")
+    p.add_argument("--sim-port", type=_port, default=DEFAULT_SIM_PORT,
+                   help="UDP port ODOMETRY arrives on (default %(default)s)")
     p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime",
                    help="realtime: wall-clock deadlines; lockstep: one tick per ODOMETRY (default realtime)")
     p.add_argument("--rate", type=_rate, metavar="HZ",
                    help="control rate (default: parameter SCHED_LOOP_RATE, 100); in lockstep the sim-link rate rules")
-    p.add_argument("--params", metavar="FILE", help=f"parameter file, persisted atomically (default {default_params_path('VEHICLE')})")
+    p.add_argument("--params", metavar="FILE",
+                   help=f"parameter file, persisted atomically (default {default_params_path('VEHICLE')})")
     p.add_argument("--mission", metavar="FILE",
                    help=f"mission file, persisted atomically (default {default_mission_path('VEHICLE')})")
     p.add_argument("--home", type=home_argument, default=DEFAULT_HOME, metavar="LAT,LON,ALT[,HDG]",
@@ -186,7 +189,8 @@ def run(args: argparse.Namespace) -> int:
                 # every parameter of every group: UUV_ADAPT_GROUPS may change mid-run
                 theta_names=tuple(n for g in ALL_GROUPS for n in g.parameter_names),
                 extra=("mode", "armed"),
-                metadata={"vehicle": vehicle.name, "clock": args.clock, "rate_hz": f"{rate:g}", "source": "uuv-autopilot"},
+                metadata={"vehicle": vehicle.name, "clock": args.clock, "rate_hz": f"{rate:g}",
+                          "source": "uuv-autopilot"},
             )
             autopilot.controller_log = writer
 

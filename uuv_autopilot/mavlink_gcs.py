@@ -135,7 +135,8 @@ class GroundStation:
         component_id: int = MAV_COMP_ID_AUTOPILOT1,
     ) -> None:
         if not 1 <= len(specs) <= MAX_GCS_LINKS:
-            raise ValueError(f"give 1..{MAX_GCS_LINKS} GCS links (SR0_..SR{MAX_GCS_LINKS - 1}_ rates), got {len(specs)}")
+            raise ValueError(
+                f"give 1..{MAX_GCS_LINKS} GCS links (SR0_..SR{MAX_GCS_LINKS - 1}_ rates), got {len(specs)}")
         self.store = store
         self.signing = signing if signing is not None else Signing(wall_clock=wall_clock)
         self.tlog = TlogWriter(tlog_path, wall_clock) if tlog_path is not None else None

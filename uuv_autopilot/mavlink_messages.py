@@ -297,8 +297,9 @@ _TRANSLATORS = {
         _vec(m.x, m.y, m.z), _vec(m.vx, m.vy, m.vz), _vec(m.afx, m.afy, m.afz), float(m.yaw), float(m.yaw_rate),
     ),
     MsgId.SET_POSITION_TARGET_GLOBAL_INT: lambda m, s, t: SetPositionTargetGlobalInt(
-        s, t, m.time_boot_ms, m.target_system, m.target_component, m.coordinate_frame, m.type_mask, m.lat_int, m.lon_int,
-        float(m.alt), _vec(m.vx, m.vy, m.vz), _vec(m.afx, m.afy, m.afz), float(m.yaw), float(m.yaw_rate),
+        s, t, m.time_boot_ms, m.target_system, m.target_component, m.coordinate_frame, m.type_mask,
+        m.lat_int, m.lon_int, float(m.alt), _vec(m.vx, m.vy, m.vz), _vec(m.afx, m.afy, m.afz),
+        float(m.yaw), float(m.yaw_rate),
     ),
     MsgId.SET_ATTITUDE_TARGET: lambda m, s, t: SetAttitudeTarget(
         s, t, m.time_boot_ms, m.target_system, m.target_component, m.type_mask, tuple(float(v) for v in m.q),

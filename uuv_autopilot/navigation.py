@@ -102,7 +102,8 @@ class Navigator:
                 return None
             ned = global_to_local(self.origin, sample.lat_deg, sample.lon_deg, sample.alt_m)
             return f.update_gps(time_s=sample.time_s, position_ned_m=ned)
-        raise ValueError(f"Navigator.feed takes a sensor sample (protocols.sensor_samples), not {type(sample).__name__}")
+        raise ValueError(
+            f"Navigator.feed takes a sensor sample (protocols.sensor_samples), not {type(sample).__name__}")
 
     def solution(self) -> NavigationSolution:
         return self.filter.solution()

@@ -133,14 +133,17 @@ ADAPT_GROUPS: tuple[ParameterGroup, ...] = tuple(ParameterGroup)
 W_CHOICES = ", ".join(f"{i}:{k.value}" for i, k in enumerate(W_KINDS))
 GROUP_CHOICES = ", ".join(f"{1 << i}:{g.value}" for i, g in enumerate(ADAPT_GROUPS))
 # by default the inertias (as the paper) and the disturbance (integral action): damping and restoring stay nominal
-DEFAULT_GROUPS = (1 << ADAPT_GROUPS.index(ParameterGroup.INERTIA)) | (1 << ADAPT_GROUPS.index(ParameterGroup.DISTURBANCE))
+DEFAULT_GROUPS = ((1 << ADAPT_GROUPS.index(ParameterGroup.INERTIA))
+                  | (1 << ADAPT_GROUPS.index(ParameterGroup.DISTURBANCE)))
 
 _ARDUSUB_DEFS = (
     _i("SYSID_THISMAV", _I16, 1, 1, 255, "", "MAVLink system id of this vehicle"),
     _i("SYSID_MYGCS", _I16, 255, 1, 255, "", "System id of the ground station whose heartbeats feed the GCS failsafe"),
-    _i("FS_GCS_ENABLE", _I8, int(FsGcsAction.DISARM), 0, 4, "", "GCS heartbeat loss action: " + _enum_text(FsGcsAction)),
+    _i("FS_GCS_ENABLE", _I8, int(FsGcsAction.DISARM), 0, 4, "",
+       "GCS heartbeat loss action: " + _enum_text(FsGcsAction)),
     _f("FS_GCS_TIMEOUT", 5.0, 0.1, 120.0, "s", "Time without GCS heartbeat before the GCS failsafe"),
-    _i("FS_PILOT_INPUT", _I8, int(FsPilotAction.DISARM), 0, 2, "", "Pilot input loss action: " + _enum_text(FsPilotAction)),
+    _i("FS_PILOT_INPUT", _I8, int(FsPilotAction.DISARM), 0, 2, "",
+       "Pilot input loss action: " + _enum_text(FsPilotAction)),
     _f("FS_PILOT_TIMEOUT", 3.0, 0.1, 3.0, "s", "Time without MANUAL_CONTROL in pilot modes before the pilot failsafe"),
     _f("WPNAV_SPEED", 100.0, 5.0, 500.0, "cm/s", "Horizontal speed limit of the position reference"),
     _f("WPNAV_SPEED_UP", 50.0, 5.0, 500.0, "cm/s", "Ascent speed limit of the position reference"),
@@ -152,7 +155,8 @@ _ARDUSUB_DEFS = (
     _i("PILOT_SPEED_UP", _I16, 100, 20, 500, "cm/s", "Ascent speed at full pilot throttle in depth-holding modes"),
     _i("PILOT_SPEED_DN", _I16, 0, 0, 500, "cm/s", "Descent speed at zero pilot throttle; 0 uses PILOT_SPEED_UP"),
     _i("PILOT_ACCEL_Z", _I16, 100, 20, 500, "cm/s/s", "Vertical acceleration of pilot depth changes"),
-    _f("SURFACE_DEPTH", -10.0, -100.0, 0.0, "cm", "Depth reading at the surface (negative: above z=0); SURFACE mode target"),
+    _f("SURFACE_DEPTH", -10.0, -100.0, 0.0, "cm",
+       "Depth reading at the surface (negative: above z=0); SURFACE mode target"),
     _i("ARMING_CHECK", _I32, int(ArmingCheck.ALL), 0, 2**31 - 1, "",
        "Pre-arm checks bitmask: 1:All, 16:State estimate (sim link), 32:Parameters, 8192:System (ESCs)"),
     _i("SCHED_LOOP_RATE", _I16, 100, 10, 1000, "Hz", "Control loop rate"),
@@ -178,8 +182,10 @@ _UUV_DEFS = (
     _i("UUV_ADAPT_GROUPS", _I32, DEFAULT_GROUPS, 0, (1 << len(ADAPT_GROUPS)) - 1, "",
        "Adapted parameter groups bitmask: " + GROUP_CHOICES),
     _f("UUV_ADAPT_BW", 0.5, 0.01, 10.0, "rad/s",
-       "Adaptation bandwidth: Gamma of each parameter scaled to the vehicle (gnc/tuning.py), used while UUV_GAMMA is 0"),
-    _f("UUV_GAMMA", 0.0, 0.0, 1000.0, "", "One absolute Gamma for every group (paper: 0.02); 0 scales it per parameter"),
+       "Adaptation bandwidth: Gamma of each parameter scaled to the vehicle (gnc/tuning.py), "
+       "used while UUV_GAMMA is 0"),
+    _f("UUV_GAMMA", 0.0, 0.0, 1000.0, "",
+       "One absolute Gamma for every group (paper: 0.02); 0 scales it per parameter"),
     _f("UUV_GAMMA_M", 0.0, 0.0, 1000.0, "", "Gamma of the inertia group; 0 uses UUV_GAMMA"),
     _f("UUV_GAMMA_DL", 0.0, 0.0, 1000.0, "", "Gamma of the linear damping group; 0 uses UUV_GAMMA"),
     _f("UUV_GAMMA_DQ", 0.0, 0.0, 1000.0, "", "Gamma of the quadratic damping group; 0 uses UUV_GAMMA"),

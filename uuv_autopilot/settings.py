@@ -123,7 +123,8 @@ def _round2(x: float) -> float:
 
 def param_defs_for(ctx: VehicleContext) -> tuple[ParamDef, ...]:
     """PARAM_DEFS with this vehicle's defaults; ConfigError names the vehicle file for a bad one."""
-    origin = f"defaults of vehicle {ctx.vehicle.name} (rules of uuv_autopilot.gnc.tuning, [parameters] of {ctx.vehicle.origin})"
+    origin = (f"defaults of vehicle {ctx.vehicle.name} "
+              f"(rules of uuv_autopilot.gnc.tuning, [parameters] of {ctx.vehicle.origin})")
     return with_defaults(PARAM_DEFS, vehicle_defaults(ctx), origin=origin)
 
 

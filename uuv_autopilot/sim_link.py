@@ -43,7 +43,8 @@ class SimLinkReceiver:
             self._sock.bind((host, port))
         except OSError as ex:
             self._sock.close()
-            hint = " (another process uses that port: stop it or give --sim-port)" if ex.errno == errno.EADDRINUSE else ""
+            in_use = ex.errno == errno.EADDRINUSE
+            hint = " (another process uses that port: stop it or give --sim-port)" if in_use else ""
             raise LinkError(f"cannot listen for the sim link on UDP {host}:{port}: {ex.strerror or ex}{hint}") from ex
         self._sock.setblocking(False)
         self._closed = False

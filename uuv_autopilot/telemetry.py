@@ -209,7 +209,9 @@ def encode_local_position_ned(mav: Any, v: VehicleSnapshot) -> Any:
     return mav.local_position_ned_encode(_boot_ms(v.time_s), x, y, z, vn, ve, vd)
 
 
-def encode_global_position_int(mav: Any, v: VehicleSnapshot, origin: GlobalOrigin, home_alt_m: float | None = None) -> Any:
+def encode_global_position_int(
+    mav: Any, v: VehicleSnapshot, origin: GlobalOrigin, home_alt_m: float | None = None
+) -> Any:
     """GLOBAL_POSITION_INT through the origin; relative_alt is to home (origin if None)."""
     lat, lon, alt = local_to_global(origin, *v.position_ned_m)
     vn, ve, vd = _ned_velocity(v)
@@ -218,7 +220,8 @@ def encode_global_position_int(mav: Any, v: VehicleSnapshot, origin: GlobalOrigi
         _boot_ms(v.time_s),
         int(round(lat * 1e7)), int(round(lon * 1e7)),
         _clamp_int(alt * 1000.0, -(2**31), 2**31 - 1), _clamp_int((alt - home) * 1000.0, -(2**31), 2**31 - 1),
-        _clamp_int(vn * 100.0, -32768, 32767), _clamp_int(ve * 100.0, -32768, 32767), _clamp_int(vd * 100.0, -32768, 32767),
+        _clamp_int(vn * 100.0, -32768, 32767), _clamp_int(ve * 100.0, -32768, 32767),
+        _clamp_int(vd * 100.0, -32768, 32767),
         _heading_cdeg(v.q),
     )
 
@@ -228,7 +231,8 @@ def encode_vfr_hud(mav: Any, v: VehicleSnapshot, status: StatusSnapshot, origin:
     speed = math.hypot(vn, ve)
     alt = (origin.alt_m if origin is not None else 0.0) - v.position_ned_m[2]
     # throttle is uint16 0..100 on the wire
-    return mav.vfr_hud_encode(speed, speed, _heading_cdeg(v.q) // 100, _clamp_int(status.throttle_pct, 0, 100), alt, -vd)
+    throttle_pct = _clamp_int(status.throttle_pct, 0, 100)
+    return mav.vfr_hud_encode(speed, speed, _heading_cdeg(v.q) // 100, throttle_pct, alt, -vd)
 
 
 def thrust_to_pwm_us(u: float) -> int:

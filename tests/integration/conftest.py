@@ -138,7 +138,9 @@ class Gcs:
         self.m.mav.command_long_send(self.m.target_system, self.m.target_component, command, 0, *p)
         return self.wait("COMMAND_ACK", lambda a: a.command == command, timeout_s).result
 
-    def command_int(self, command: int, frame: int, params=(0, 0, 0, 0), x=0, y=0, z=0.0, timeout_s: float = 5.0) -> int:
+    def command_int(
+        self, command: int, frame: int, params=(0, 0, 0, 0), x=0, y=0, z=0.0, timeout_s: float = 5.0
+    ) -> int:
         self.m.mav.command_int_send(self.m.target_system, self.m.target_component, frame, command, 0, 0,
                                     *params, x, y, z)
         return self.wait("COMMAND_ACK", lambda a: a.command == command, timeout_s).result

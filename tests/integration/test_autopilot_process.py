@@ -28,8 +28,8 @@ ATT_ONLY = 0b01000111  # attitude used, body rates and thrust ignored
 
 
 def position_target(gcs, x, y, z, frame=1, mask=POS_ONLY, **kw):
-    gcs.mav.set_position_target_local_ned_send(0, gcs.m.target_system, 1, frame, mask, x, y, z, kw.get("vx", 0), 0, 0, 0, 0, 0,
-                                               kw.get("yaw", 0), 0)
+    gcs.mav.set_position_target_local_ned_send(0, gcs.m.target_system, 1, frame, mask, x, y, z,
+                                               kw.get("vx", 0), 0, 0, 0, 0, 0, kw.get("yaw", 0), 0)
 
 
 def attitude_target(gcs, q, mask=ATT_ONLY):
@@ -195,7 +195,8 @@ def test_arm_refused_without_plant_then_plant_killed_and_restarted(stack_factory
     assert not sys_status.onboard_control_sensors_health & 2097152  # AHRS unhealthy: no state
     s.start_plant()
     s.autopilot.wait_status(lambda st: st["healthy"] == "1", timeout_s=30.0)
-    gcs.wait("SYS_STATUS", lambda m: m.onboard_control_sensors_health & 2097152 and m.onboard_control_sensors_health & 32768)
+    gcs.wait("SYS_STATUS",
+             lambda m: m.onboard_control_sensors_health & 2097152 and m.onboard_control_sensors_health & 32768)
     assert gcs.set_mode(4) == ACCEPTED and gcs.command(ARM, 1) == ACCEPTED
     gcs.wait("HEARTBEAT", lambda m: m.base_mode & 128)
     s.kill_plant()
@@ -372,7 +373,8 @@ def test_fuzzed_gcs_port_leaves_process_alive_rate_held_and_commands_working(sta
     rng = random.Random(5)
     valid = [
         gcs.mav.command_long_encode(1, 1, 520, 0, 1, 0, 0, 0, 0, 0, 0).pack(gcs.mav),
-        gcs.mav.set_position_target_local_ned_encode(0, 1, 1, 1, POS_ONLY, 1, 2, 3, 0, 0, 0, 0, 0, 0, 0, 0).pack(gcs.mav),
+        gcs.mav.set_position_target_local_ned_encode(
+            0, 1, 1, 1, POS_ONLY, 1, 2, 3, 0, 0, 0, 0, 0, 0, 0, 0).pack(gcs.mav),
         gcs.mav.param_set_encode(1, 1, b"UUV_LAMBDA", 1.0, 9).pack(gcs.mav),
         gcs.mav.manual_control_encode(1, 0, 0, 500, 0, 0).pack(gcs.mav),
     ]

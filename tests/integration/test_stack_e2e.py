@@ -192,9 +192,11 @@ def test_a_pymavlink_ground_station_sees_an_ardusub_vehicle(tmp_path):
             heartbeat_where(lambda m: not m.base_mode & ModeFlag.SAFETY_ARMED)
 
             assert command(31000).result == Result.UNSUPPORTED  # MAV_CMD_USER_1: not ours
-            ack = command(mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE, float(mavutil.mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION))
+            ack = command(mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE,
+                          float(mavutil.mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION))
             assert ack.result == Result.ACCEPTED
-            assert inbox.wait("AUTOPILOT_VERSION", since_start=True).capabilities & mavutil.mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+            version = inbox.wait("AUTOPILOT_VERSION", since_start=True)
+            assert version.capabilities & mavutil.mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
 
             conn.mav.param_request_read_send(sysid, 1, b"FS_GCS_ENABLE", -1)
             pv = inbox.wait("PARAM_VALUE", where=lambda m: m.param_id == "FS_GCS_ENABLE")

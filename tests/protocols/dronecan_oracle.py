@@ -103,7 +103,8 @@ def _kind(transfer: Transfer) -> str:
 
 
 def _type_name(transfer: Transfer) -> str:
-    kind = dronecan.dsdl.CompoundType.KIND_SERVICE if transfer.service_not_message else dronecan.dsdl.CompoundType.KIND_MESSAGE
+    compound = dronecan.dsdl.CompoundType
+    kind = compound.KIND_SERVICE if transfer.service_not_message else compound.KIND_MESSAGE
     return dronecan.DATATYPES[(transfer.data_type_id, kind)].full_name
 
 

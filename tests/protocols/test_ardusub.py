@@ -90,9 +90,11 @@ def test_enum_values_match_the_dialect():
     names = {"GYRO_3D": "SENSOR_3D_GYRO", "ACCEL_3D": "SENSOR_3D_ACCEL", "AHRS": "AHRS"}
     for s in ardusub.Sensor:
         assert getattr(mavlink, "MAV_SYS_STATUS_" + names.get(s.name, "SENSOR_" + s.name)) == s.value
+    streams = {"EXT_STAT": "EXTENDED_STATUS", "RAW_SENS": "RAW_SENSORS", "RC_CHAN": "RC_CHANNELS",
+               "RAW_CTRL": "RAW_CONTROLLER"}
     for g in StreamGroup:
         if g.data_stream_id is not None:
-            assert getattr(mavlink, f"MAV_DATA_STREAM_{g.name.replace('EXT_STAT', 'EXTENDED_STATUS').replace('RAW_SENS', 'RAW_SENSORS').replace('RC_CHAN', 'RC_CHANNELS').replace('RAW_CTRL', 'RAW_CONTROLLER')}") == g.data_stream_id
+            assert getattr(mavlink, "MAV_DATA_STREAM_" + streams.get(g.name, g.name)) == g.data_stream_id
 
 
 def test_stream_defaults_are_ardusubs():
@@ -116,7 +118,8 @@ def test_stream_defaults_are_ardusubs():
 ])
 def test_position_mask_honours_the_supported_combinations(mask, expect):
     fields = decode_position_mask(mask)
-    assert (fields.position, fields.depth_only, fields.velocity, fields.acceleration, fields.yaw, fields.yaw_rate) == expect
+    assert (fields.position, fields.depth_only, fields.velocity, fields.acceleration, fields.yaw,
+            fields.yaw_rate) == expect
     assert decode_position_mask(position_mask(fields)) == fields
 
 
@@ -191,6 +194,7 @@ def test_a_depth_only_target_is_offset_in_the_offset_frames_only():
 @pytest.mark.parametrize("frame", [Frame.GLOBAL_INT, Frame.LOCAL_ENU, Frame.MISSION])
 def test_a_frame_that_is_not_local_is_refused_with_the_local_ones_named(frame):
     for resolve in (lambda: local_frame_position(frame, (0, 0, 0), HERE, HEADING),
-                    lambda: local_frame_vector(frame, (0, 0, 0), HEADING), lambda: local_frame_yaw(frame, 0.0, HEADING)):
+                    lambda: local_frame_vector(frame, (0, 0, 0), HEADING),
+                    lambda: local_frame_yaw(frame, 0.0, HEADING)):
         with pytest.raises(ValueError, match=f"{frame.name} is not a local frame: LOCAL_NED, LOCAL_OFFSET_NED"):
             resolve()

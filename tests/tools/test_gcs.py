@@ -37,7 +37,8 @@ def test_no_vehicle_exits_3_within_the_wait_with_the_fix_in_the_message(port, ca
     assert code == 3
     assert 0.45 <= elapsed < 2.0
     err = capsys.readouterr().err
-    assert f"no vehicle heartbeat on udpin:127.0.0.1:{port} within 0.5 s: is uuv-autopilot running and sending there?" in err
+    assert (f"no vehicle heartbeat on udpin:127.0.0.1:{port} within 0.5 s: "
+            "is uuv-autopilot running and sending there?") in err
 
 
 def test_console_script_process_exits_3_without_a_vehicle(port):

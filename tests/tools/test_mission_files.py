@@ -68,9 +68,11 @@ def test_pymavlink_mavwp_loads_the_file_we_write(tmp_path):
 @pytest.mark.parametrize("text,words", [
     ("QGC WPL 100\n", "m.txt:1: expected the header 'QGC WPL 110', got 'QGC WPL 100'"),
     ("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t47\t8\t400\n", "m.txt:2: expected 12 values"),
-    ("QGC WPL 110\n# home\n0\t1\tzero\t16\t0\t0\t0\t0\t47\t8\t400\t1\n", "m.txt:3: frame is 'zero', expected an integer"),
+    ("QGC WPL 110\n# home\n0\t1\tzero\t16\t0\t0\t0\t0\t47\t8\t400\t1\n",
+     "m.txt:3: frame is 'zero', expected an integer"),
     ("QGC WPL 110\n1\t0\t3\t16\t0\t0\t0\t0\t47\t8\t-2\t1\n", "m.txt:2: seq 1 out of order, expected 0"),
-    ("QGC WPL 110\n0\t0\t300\t16\t0\t0\t0\t0\t47\t8\t-2\t1\n", "m.txt:2: mission item frame must be an integer in 0..255"),
+    ("QGC WPL 110\n0\t0\t300\t16\t0\t0\t0\t0\t47\t8\t-2\t1\n",
+     "m.txt:2: mission item frame must be an integer in 0..255"),
     ("QGC WPL 110\n0\t0\t3\t16\t0\t0\t0\t0\tinf\t8\t-2\t1\n", "m.txt:2: x is inf; give a finite number"),
 ])
 def test_wpl_errors_name_the_file_the_line_and_what_would_be_right(text, words):

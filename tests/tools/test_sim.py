@@ -1,4 +1,5 @@
-"""uuv-sim and tools.stack without processes: bus choice, rates, flags, log tails, status line, the paper report's alignment."""
+"""uuv-sim and tools.stack without processes: bus choice, rates, flags, log tails, status line, the paper report's
+alignment."""
 
 from __future__ import annotations
 
@@ -59,7 +60,8 @@ def test_a_can_port_is_refused_for_socketcan():
         BusChoice.parse("vcan0", port=45000)
 
 
-@pytest.mark.parametrize("rate, physics", [(100.0, 400.0), (400.0, 400.0), (250.0, 500.0), (30.0, 420.0), (1000.0, 1000.0)])
+@pytest.mark.parametrize("rate, physics",
+                         [(100.0, 400.0), (400.0, 400.0), (250.0, 500.0), (30.0, 420.0), (1000.0, 1000.0)])
 def test_physics_rate_is_the_smallest_whole_multiple_of_the_control_rate_from_400_hz(tmp_path, rate, physics):
     config = StackConfig(log_dir=tmp_path, rate_hz=rate)
     assert config.physics_rate() == physics

@@ -70,7 +70,8 @@ def test_bind_failure_is_a_link_error(link):
 def test_heartbeat_reaches_the_udpout_destination_with_sub_identity(client):
     out = GcsLink(f"udpout:127.0.0.1:{client.address[1]}")
     try:
-        status = StatusSnapshot(armed=True, mode=Mode.GUIDED, failsafe_active=False, state_healthy=True, escs_healthy=True)
+        status = StatusSnapshot(armed=True, mode=Mode.GUIDED, failsafe_active=False, state_healthy=True,
+                                escs_healthy=True)
         out.send(encode_heartbeat(out.mav, status))
         hb = [m for m in client.receive(0.3) if m.get_type() == "HEARTBEAT"]
         assert len(hb) == 1

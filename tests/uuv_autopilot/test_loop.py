@@ -1,5 +1,6 @@
 """The autopilot loop with stepped clocks: a real GroundStation on loopback UDP, in-process fakes of the
-sim link and the CAN link (the loop's contract with them is small: receive/wait, send_thrust/send_zero/resend/lost_escs)."""
+sim link and the CAN link (the loop's contract with them is small: receive/wait,
+send_thrust/send_zero/resend/lost_escs)."""
 
 import itertools
 import math

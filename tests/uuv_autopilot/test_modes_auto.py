@@ -130,7 +130,8 @@ def test_an_item_with_a_bad_altitude_is_skipped_with_ardusubs_reason():
     v = Ideal(auto(above, amsl, good))
     v.fly(8.0)
     texts = v.texts()
-    assert any(t.startswith("BAD NAV ALT 2.00") for t in texts) and any(t.startswith("BAD NAV AltFrame 0") for t in texts)
+    assert any(t.startswith("BAD NAV ALT 2.00") for t in texts)
+    assert any(t.startswith("BAD NAV AltFrame 0") for t in texts)
     assert v.current() == [3] and v.reached() == [3]
     assert v.pose.position_ned_m == pytest.approx((3.0, 0.0, 6.0), abs=0.02)
 

@@ -48,7 +48,10 @@ def streamed(samples, *, rate_hz=10.0, duration_s=2.0, late=lambda k: 0.0):
         t = step * DT
         while k < len(arrivals) and arrivals[k][0] <= t + 1e-9:
             for sample in samples(arrivals[k][1]):
-                (mode.set_attitude_target if isinstance(sample, GuidedAttitudeTarget) else mode.set_position_target)(sample)
+                if isinstance(sample, GuidedAttitudeTarget):
+                    mode.set_attitude_target(sample)
+                else:
+                    mode.set_position_target(sample)
             k += 1
         out.append((t, mode.update(ModeInput(DT, START)).setpoint))
     return out
@@ -88,7 +91,8 @@ def test_samples_arriving_late_by_varying_delays_still_join_up():
 
 def test_a_sender_clock_offset_is_learned_not_taken_as_delay():
     # GIVEN a ground station whose clock is 1000 s ahead of the vehicle's
-    ticks = streamed(lambda t: [GuidedPositionTarget(0.0, *position(t)[0:1], False, *position(t)[1:], None, None, t + 1000.0)])
+    ticks = streamed(lambda t: [
+        GuidedPositionTarget(0.0, *position(t)[0:1], False, *position(t)[1:], None, None, t + 1000.0)])
     for t, sp in ticks[30:]:
         np.testing.assert_allclose(sp.position.x_t, position(t)[0], atol=1e-9)
 

@@ -76,7 +76,8 @@ def test_body_frames_rotate_by_heading_and_add_the_current_position(frame):
 
 def test_body_frame_velocity_and_acceleration_rotate_by_heading():
     mask = int(POS_IGNORE | PosMask.YAW_IGNORE | PosMask.YAW_RATE_IGNORE)
-    t = local_position_target(local(Frame.BODY_NED, mask, vel=(1.0, 0.0, 0.5), acc=(0.0, 1.0, 0.0)), POSE.position_ned_m, POSE.q, LIMITS)
+    t = local_position_target(local(Frame.BODY_NED, mask, vel=(1.0, 0.0, 0.5), acc=(0.0, 1.0, 0.0)),
+                              POSE.position_ned_m, POSE.q, LIMITS)
     assert t.position_ned_m is None
     assert t.velocity_ned_ms == approx3((0.0, 1.0, 0.5))
     assert t.accel_ned_mss == approx3((-1.0, 0.0, 0.0))
@@ -90,7 +91,8 @@ def test_body_frames_use_heading_only_even_upside_down():
 
 def test_yaw_is_absolute_except_in_body_offset_ned():
     absolute = local_position_target(local(Frame.BODY_NED, POS_YAW, yaw=0.5), POSE.position_ned_m, POSE.q, LIMITS)
-    relative = local_position_target(local(Frame.BODY_OFFSET_NED, POS_YAW, yaw=0.5), POSE.position_ned_m, POSE.q, LIMITS)
+    relative = local_position_target(local(Frame.BODY_OFFSET_NED, POS_YAW, yaw=0.5),
+                                     POSE.position_ned_m, POSE.q, LIMITS)
     assert absolute.yaw_rad == pytest.approx(0.5)
     assert relative.yaw_rad == pytest.approx(math.pi / 2 + 0.5)
 
@@ -103,7 +105,8 @@ def test_relative_yaw_wraps_to_plus_minus_pi():
 
 def test_velocity_with_yaw_rate_target():
     mask = int(POS_IGNORE | ACC_IGNORE | PosMask.YAW_IGNORE)
-    t = local_position_target(local(mask=mask, vel=(0.3, -0.2, 0.1), yaw_rate=0.25), POSE.position_ned_m, POSE.q, LIMITS)
+    t = local_position_target(local(mask=mask, vel=(0.3, -0.2, 0.1), yaw_rate=0.25),
+                              POSE.position_ned_m, POSE.q, LIMITS)
     assert t.velocity_ned_ms == (0.3, -0.2, 0.1) and t.yaw_rate_rads == 0.25 and t.yaw_rad is None
 
 
@@ -111,12 +114,14 @@ def test_depth_only_target_keeps_the_current_horizontal_position():
     mask = int(PosMask.X_IGNORE | PosMask.Y_IGNORE) | POS_ONLY
     t = local_position_target(local(mask=mask, pos=(math.nan, math.nan, 12.0)), POSE.position_ned_m, POSE.q, LIMITS)
     assert t.depth_only and t.position_ned_m == (10.0, 20.0, 12.0)
-    offset = local_position_target(local(Frame.BODY_OFFSET_NED, mask, pos=(math.nan, math.nan, 2.0)), POSE.position_ned_m, POSE.q, LIMITS)
+    offset = local_position_target(local(Frame.BODY_OFFSET_NED, mask, pos=(math.nan, math.nan, 2.0)),
+                                   POSE.position_ned_m, POSE.q, LIMITS)
     assert offset.position_ned_m == (10.0, 20.0, 7.0)
 
 
 def test_ignored_fields_may_be_nan():
-    t = local_position_target(local(vel=(math.nan,) * 3, acc=(math.inf,) * 3, yaw=math.nan), POSE.position_ned_m, POSE.q, LIMITS)
+    t = local_position_target(local(vel=(math.nan,) * 3, acc=(math.inf,) * 3, yaw=math.nan),
+                              POSE.position_ned_m, POSE.q, LIMITS)
     assert isinstance(t, GuidedPositionTarget)
 
 
@@ -145,13 +150,16 @@ def test_bad_local_targets_are_rejected_with_a_short_reason(msg, words):
 
 def test_horizontal_limit_is_measured_from_the_limit_center():
     limits = TargetLimits(max_depth_m=100.0, max_horizontal_m=50.0, center_ne_m=(1000.0, 0.0))
-    assert isinstance(local_position_target(local(pos=(1040.0, 0.0, 1.0)), POSE.position_ned_m, POSE.q, limits), GuidedPositionTarget)
-    assert isinstance(local_position_target(local(pos=(0.0, 0.0, 1.0)), POSE.position_ned_m, POSE.q, limits), Rejected)
+    inside = local_position_target(local(pos=(1040.0, 0.0, 1.0)), POSE.position_ned_m, POSE.q, limits)
+    outside = local_position_target(local(pos=(0.0, 0.0, 1.0)), POSE.position_ned_m, POSE.q, limits)
+    assert isinstance(inside, GuidedPositionTarget)
+    assert isinstance(outside, Rejected)
 
 
 def test_global_relative_alt_target_converts_through_the_origin_and_home():
     lat, lon, _ = local_to_global(ORIGIN, 30.0, -40.0, 0.0)
-    t = global_position_target(glob(lat=lat, lon=lon, alt=-3.0), POSE.position_ned_m, LIMITS, ORIGIN, home_alt_m=ORIGIN.alt_m - 1.0)
+    t = global_position_target(glob(lat=lat, lon=lon, alt=-3.0), POSE.position_ned_m, LIMITS, ORIGIN,
+                               home_alt_m=ORIGIN.alt_m - 1.0)
     assert t.position_ned_m == pytest.approx((30.0, -40.0, 4.0), abs=0.01)  # 1e-7 deg is 1.1 cm
 
 

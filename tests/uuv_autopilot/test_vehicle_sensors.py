@@ -85,7 +85,8 @@ def test_a_rotation_close_to_orthonormal_is_stored_as_a_unit_quaternion():
 CASES = [
     ("unknown key", "[sensors.dvl]\nrate_hzz = 8.0\n", "sensors.dvl.rate_hzz", "did you mean 'rate_hz'"),
     ("unknown sensor", "[sensors.sonar]\nrate_hz = 8.0\n", "sensors.sonar", "unknown key"),
-    ("misspelt sensor", "[sensors.magnetometr]\nnoise_ut = 0.1\n", "sensors.magnetometr", "did you mean 'magnetometer'"),
+    ("misspelt sensor", "[sensors.magnetometr]\nnoise_ut = 0.1\n", "sensors.magnetometr",
+     "did you mean 'magnetometer'"),
     ("negative noise", "[sensors.imu]\ngyro_noise_density_rads_rthz = -1e-4\n",
      "sensors.imu.gyro_noise_density_rads_rthz", "expected >= 0"),
     ("negative pressure noise", "[sensors.pressure]\nnoise_pa = -2.0\n", "sensors.pressure.noise_pa", ">= 0"),

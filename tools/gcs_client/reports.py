@@ -111,7 +111,8 @@ class ParamValue:
 
     @property
     def display(self) -> str:
-        """The value as a person reads it: an integer, or a float32's seven significant digits (3.2, not 3.2000000476)."""
+        """The value as a person reads it: an integer, or a float32's seven significant digits
+        (3.2, not 3.2000000476)."""
         if self.is_integer and math.isfinite(self.value):
             return str(int(self.value))
         return f"{self.value:.7g}"

@@ -134,7 +134,8 @@ class AdaptiveLaw:
         theta_ref: Sequence[float] | None = None,
     ) -> None:
         if not isinstance(regressor, Regressor):
-            raise ValueError(f"regressor must be a uuv_autopilot.gnc.regressor.Regressor, not {type(regressor).__name__}")
+            raise ValueError(
+                f"regressor must be a uuv_autopilot.gnc.regressor.Regressor, not {type(regressor).__name__}")
         self.regressor = regressor
         n = regressor.n
         self.gamma, self._gamma_inv_diag, self._gamma_inv = self._gamma(gamma, n)
@@ -245,7 +246,8 @@ class AdaptiveLaw:
             c = -dz * dt_s
             if not self.projection:
                 new = tuple([t + c * a * b for t, a, b in zip(theta, gi, g)])
-                return AdaptiveOutput(tau, tuple([-dz * a * b for a, b in zip(gi, g)]), False, False), AdaptiveState(new)
+                theta_dot = tuple([-dz * a * b for a, b in zip(gi, g)])
+                return AdaptiveOutput(tau, theta_dot, False, False), AdaptiveState(new)
             out, rate, held = [], [], False
             for t, a, b, lo, hi in zip(theta, gi, g, self.lower_bounds, self.upper_bounds):
                 x = t + c * a * b

@@ -445,7 +445,9 @@ class Allocator:
             f[i] = value
         return self._result(tau, f, 1.0 if alpha == tau_max else alpha / tau_max)
 
-    def _prioritised(self, plan: _Plan, tau: tuple[float, ...], tau_unit: np.ndarray, tau_max: float) -> AllocationResult:
+    def _prioritised(
+        self, plan: _Plan, tau: tuple[float, ...], tau_unit: np.ndarray, tau_max: float
+    ) -> AllocationResult:
         """Step 5 of the module docstring: each group raised in turn from zero thrust, the ones before it held."""
         f_active = np.zeros(len(plan.active))
         levels = [0.0] * 6

@@ -157,7 +157,8 @@ class Controller:
             if allocator is None or lag.n != allocator.n_thrusters:
                 raise ValueError("a rotor-lag compensator needs an allocator with as many thrusters")
             if abs(lag.dt_s - settings.dt_s) > 1e-12 * settings.dt_s:
-                raise ValueError(f"the compensator's period {lag.dt_s} s differs from the controller's {settings.dt_s} s")
+                raise ValueError(
+                    f"the compensator's period {lag.dt_s} s differs from the controller's {settings.dt_s} s")
         self.lag = lag
         # a sampled law needs the clamped attitude gain bounded by the rate (WShape.for_sample_time)
         gains = settings.gains
@@ -229,12 +230,14 @@ class Controller:
         adaptive = None
         if self.adaptive_law is not None:
             kept = state.adaptive
-            same = old.adaptive_law is not None and old.adaptive_law.regressor.names == self.adaptive_law.regressor.names
+            same = (old.adaptive_law is not None
+                    and old.adaptive_law.regressor.names == self.adaptive_law.regressor.names)
             theta = kept.theta_hat if same and kept is not None else self.settings.adaptation.theta0
             adaptive = self.adaptive_law.initial_state(theta)
         rotor = None
         if self.lag is not None:
-            rotor = state.rotor if state.rotor is not None and len(state.rotor.thrust_n) == self.lag.n else self.lag.reset()
+            rotor = (state.rotor if state.rotor is not None and len(state.rotor.thrust_n) == self.lag.n
+                     else self.lag.reset())
         return ControllerState(state.position_ref, state.attitude_ref, adaptive, rotor)
 
     def track(

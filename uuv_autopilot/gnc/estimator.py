@@ -82,10 +82,10 @@ specific force further than ``alignment_accel_tolerance_ms2`` from g, or a mean 
 
 Health: INITIALISING until aligned; UNUSABLE when a standard deviation passes its limit or the state
 is not finite; DEGRADED when an aid (depth, DVL, heading) has not been fused for its timeout, counted
-from the alignment at the earliest (the filter dead-reckons, its covariance growing); else HEALTHY. GPS is never "missing": it is only
-expected at the surface. The variance ratios of ArduPilot's EKF_STATUS_REPORT are sqrt(NIS / gate)
-of each aid's last update (1: on the gate): velocity from the DVL, horizontal position from GPS,
-vertical position from depth, compass from heading.
+from the alignment at the earliest (the filter dead-reckons, its covariance growing); else HEALTHY.
+GPS is never "missing": it is only expected at the surface. The variance ratios of ArduPilot's
+EKF_STATUS_REPORT are sqrt(NIS / gate) of each aid's last update (1: on the gate): velocity from the
+DVL, horizontal position from GPS, vertical position from depth, compass from heading.
 """
 
 from __future__ import annotations
@@ -170,10 +170,10 @@ class EstimatorConfig:
 
     def __post_init__(self) -> None:
         for f in ("gravity_ms2", "imu_rate_hz", "depth_sigma_m", "gps_horizontal_sigma_m", "gps_vertical_sigma_m",
-                  "mag_sigma_ut", "horizontal_field_ut", "alignment_s", "initial_position_sigma_m", "initial_velocity_sigma_ms",
-                  "initial_heading_sigma_rad", "min_horizontal_field_ut", "depth_timeout_s", "dvl_timeout_s",
-                  "heading_timeout_s", "max_horizontal_sigma_m", "max_vertical_sigma_m", "max_velocity_sigma_ms",
-                  "max_tilt_sigma_rad", "max_heading_sigma_rad"):
+                  "mag_sigma_ut", "horizontal_field_ut", "alignment_s", "initial_position_sigma_m",
+                  "initial_velocity_sigma_ms", "initial_heading_sigma_rad", "min_horizontal_field_ut",
+                  "depth_timeout_s", "dvl_timeout_s", "heading_timeout_s", "max_horizontal_sigma_m",
+                  "max_vertical_sigma_m", "max_velocity_sigma_ms", "max_tilt_sigma_rad", "max_heading_sigma_rad"):
             x = getattr(self, f)
             if not (math.isfinite(x) and x > 0.0):
                 raise ValueError(f"estimator setting {f} must be a finite number > 0, got {x!r}")
@@ -465,7 +465,9 @@ class NavigationFilter:
         f = np.array(self._acc_sum) / n
         w = np.array(self._gyr_sum) / n
         norm_f = float(np.linalg.norm(f))
-        if abs(norm_f - c.gravity_ms2) > c.alignment_accel_tolerance_ms2 or np.linalg.norm(w) > c.alignment_rate_limit_rads:
+        moved = (abs(norm_f - c.gravity_ms2) > c.alignment_accel_tolerance_ms2
+                 or np.linalg.norm(w) > c.alignment_rate_limit_rads)
+        if moved:
             self._align_start()  # the vehicle moved: collect again
             return
         k = -f / norm_f  # NED down in the body frame

@@ -124,7 +124,9 @@ def attitude_gain(
 ) -> float:
     """c = max(1, omega_M) at most 1 / (3 T) (module docstring); inertia and added mass: diagonals [u..r]."""
     a = added_mass_diag
-    munk = ((abs(a[2] - a[1]), inertia_diag[3]), (abs(a[2] - a[0]), inertia_diag[4]), (abs(a[1] - a[0]), inertia_diag[5]))
+    munk = ((abs(a[2] - a[1]), inertia_diag[3]),
+            (abs(a[2] - a[0]), inertia_diag[4]),
+            (abs(a[1] - a[0]), inertia_diag[5]))
     omega_m = max(math.sqrt(d * speed_ms * speed_ms / m) for d, m in munk)
     c = max(1.0, omega_m)
     if rotor_time_constant_s > 0.0:

@@ -287,7 +287,8 @@ class Vehicle:
     origin: str = "<constructed>"
     adaptation_bounds: AdaptationBounds = AdaptationBounds()
     parameters: tuple[tuple[str, float], ...] = ()  # [parameters]: (NAME, value), in file order
-    sensors: SensorSuite = dataclass_field(default_factory=SensorSuite)  # [sensors]; the defaults when the file has none
+    # [sensors]; the defaults when the file has none
+    sensors: SensorSuite = dataclass_field(default_factory=SensorSuite)
 
     @property
     def displaced_volume_m3(self) -> float:

@@ -39,7 +39,8 @@ def vincenty_distance_m(lat1, lon1, lat2, lon2):
     return b * big_a * (sig - ds)
 
 
-@pytest.mark.parametrize("x, y", [(1000.0, 1000.0), (5000.0, -3000.0), (-2000.0, 2000.0), (0.0, 3000.0), (-4000.0, 0.0)])
+@pytest.mark.parametrize("x, y",
+                         [(1000.0, 1000.0), (5000.0, -3000.0), (-2000.0, 2000.0), (0.0, 3000.0), (-4000.0, 0.0)])
 def test_distance_from_origin_matches_the_geodesic_to_a_centimetre(x, y):
     lat, lon, _ = local_to_global(ORIGIN, x, y, 0.0)
     assert vincenty_distance_m(ORIGIN.lat_deg, ORIGIN.lon_deg, lat, lon) == pytest.approx(math.hypot(x, y), abs=0.01)

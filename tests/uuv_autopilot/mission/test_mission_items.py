@@ -1,4 +1,5 @@
-"""Mission items: what may be stored (ArduPilot's upload checks), what AUTO may start (ArduSub's rules), the opaque id."""
+"""Mission items: what may be stored (ArduPilot's upload checks), what AUTO may start (ArduSub's rules), the opaque
+id."""
 
 import math
 

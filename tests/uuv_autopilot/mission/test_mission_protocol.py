@@ -265,7 +265,8 @@ def test_a_partial_upload_replaces_its_range_and_keeps_the_rest():
     done = p.handle(item(MissionItem(3, 2, int(MissionCmd.DO_CHANGE_SPEED), param2=0.2)), 0.0, CTX)
     assert only(done).result == MissionResult.ACCEPTED
     items = done.mission.items
-    assert items[:2] == PLAN[:2] and items[4] == PLAN[4] and items[2].z == -8.0 and items[3].param2 == pytest.approx(0.2)
+    assert items[:2] == PLAN[:2] and items[4] == PLAN[4]
+    assert items[2].z == -8.0 and items[3].param2 == pytest.approx(0.2)
 
 
 def test_a_partial_upload_may_append_one_item_and_end_minus_one_means_the_last():
