@@ -208,6 +208,10 @@ def _rotate_by_heading(heading_rad: float, v: Vec3) -> Vec3:
     return (c * v[0] - s * v[1], s * v[0] + c * v[1], float(v[2]))
 
 
+def _floats(v: Vec3) -> Vec3:
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
 def _check_local(frame: Frame) -> None:
     if frame not in LOCAL_FRAMES:
         raise ValueError(f"{frame_name(frame)} is not a local frame: {', '.join(f.name for f in sorted(LOCAL_FRAMES))}")
@@ -218,8 +222,7 @@ def local_frame_position(frame: Frame, position: Vec3, current_ned_m: Vec3,
     """The LOCAL_NED position a local-frame position means: BODY frames rotate it by the heading, offset frames
     add the current position (spec: Local frames). A depth-only target's depth is this position's z for (0, 0, z)."""
     _check_local(frame)
-    p = (_rotate_by_heading(heading_rad, position) if frame in HEADING_ROTATED_FRAMES
-         else tuple(float(c) for c in position))
+    p = _rotate_by_heading(heading_rad, position) if frame in HEADING_ROTATED_FRAMES else _floats(position)
     if frame in OFFSET_FRAMES:
         return (p[0] + current_ned_m[0], p[1] + current_ned_m[1], p[2] + current_ned_m[2])
     return p
@@ -228,7 +231,7 @@ def local_frame_position(frame: Frame, position: Vec3, current_ned_m: Vec3,
 def local_frame_vector(frame: Frame, v: Vec3, heading_rad: float) -> Vec3:
     """The NED velocity or acceleration a local-frame one means: BODY frames rotate it by the heading."""
     _check_local(frame)
-    return _rotate_by_heading(heading_rad, v) if frame in HEADING_ROTATED_FRAMES else tuple(float(c) for c in v)
+    return _rotate_by_heading(heading_rad, v) if frame in HEADING_ROTATED_FRAMES else _floats(v)
 
 
 def local_frame_yaw(frame: Frame, yaw_rad: float, heading_rad: float) -> float:
@@ -505,7 +508,7 @@ class StreamGroup(enum.Enum):
 MAV_DATA_STREAM_ALL = 0
 DATA_STREAM_GROUPS = {g.data_stream_id: g for g in StreamGroup if g.data_stream_id is not None}
 
-MESSAGE_GROUPS: dict[MsgId, StreamGroup] = {
+MESSAGE_GROUPS: dict[int, StreamGroup] = {
     MsgId.SYS_STATUS: StreamGroup.EXT_STAT,
     MsgId.NAMED_VALUE_FLOAT: StreamGroup.EXT_STAT,
     MsgId.POSITION_TARGET_LOCAL_NED: StreamGroup.EXT_STAT,
@@ -523,7 +526,7 @@ MESSAGE_GROUPS: dict[MsgId, StreamGroup] = {
 }
 
 # Streamed outside the SRn_ groups: default interval in seconds (0 = on request only).
-UNGROUPED_DEFAULT_INTERVAL_S: dict[MsgId, float] = {
+UNGROUPED_DEFAULT_INTERVAL_S: dict[int, float] = {
     MsgId.HEARTBEAT: 1.0,
     MsgId.GPS_GLOBAL_ORIGIN: 0.0,
     MsgId.HOME_POSITION: 0.0,

@@ -14,7 +14,7 @@ The spec in prose is ``protocols/README.md``.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -189,7 +189,7 @@ class Received:
     transfer: Transfer
 
 
-_MESSAGE_DECODERS = {
+_MESSAGE_DECODERS: dict[int, Callable[[bytes], Message]] = {
     RAW_COMMAND.data_type_id: decode_raw_command,
     ESC_STATUS.data_type_id: decode_esc_status,
     NODE_STATUS.data_type_id: decode_node_status,

@@ -212,7 +212,7 @@ class DroneCanNode:
                 self._last_error = str(ex)
                 log.debug("dropped malformed DroneCAN frame: %s", ex)
                 continue
-            if message is None:
+            if transfer is None or message is None:
                 continue
             self._transfers += 1
             if isinstance(message, GetNodeInfoRequest):

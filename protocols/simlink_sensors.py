@@ -106,7 +106,8 @@ class SensorEncoder:
         if imu is not None:
             acc, gyr, bits = imu.accel_ms2, imu.gyro_rads, bits | IMU_BITS
         if mag is not None:
-            fld, bits = tuple(x / 100.0 for x in mag.field_ut), bits | MAG_BITS
+            ut = mag.field_ut
+            fld, bits = (ut[0] / 100.0, ut[1] / 100.0, ut[2] / 100.0), bits | MAG_BITS
         if pressure is not None:
             press, temp, bits = pressure.pressure_pa / 100.0, pressure.temperature_c, bits | PRESSURE_BITS
         msg = mavlink.MAVLink_hil_sensor_message(
@@ -169,14 +170,12 @@ def samples_from_hil_sensor(msg) -> tuple[ImuSample | None, MagSample | None, Pr
                             f"{bits:#x}); the sim link sends them together")
     imu = mag = pressure = None
     if bits & ACCEL_BITS:
-        values = (msg.xacc, msg.yacc, msg.zacc, msg.xgyro, msg.ygyro, msg.zgyro)
-        _finite(values, "HIL_SENSOR IMU", time_s)
+        _finite((msg.xacc, msg.yacc, msg.zacc, msg.xgyro, msg.ygyro, msg.zgyro), "HIL_SENSOR IMU", time_s)
         imu = ImuSample(time_s, (float(msg.xacc), float(msg.yacc), float(msg.zacc)),
                         (float(msg.xgyro), float(msg.ygyro), float(msg.zgyro)))
     if bits & MAG_BITS:
-        values = (msg.xmag, msg.ymag, msg.zmag)
-        _finite(values, "HIL_SENSOR magnetometer", time_s)
-        mag = MagSample(time_s, tuple(float(x) * 100.0 for x in values))
+        _finite((msg.xmag, msg.ymag, msg.zmag), "HIL_SENSOR magnetometer", time_s)
+        mag = MagSample(time_s, (float(msg.xmag) * 100.0, float(msg.ymag) * 100.0, float(msg.zmag) * 100.0))
     if bits & mavlink.HIL_SENSOR_UPDATED_ABS_PRESSURE:
         _finite((msg.abs_pressure,), "HIL_SENSOR pressure", time_s)
         temp = float(msg.temperature) if bits & mavlink.HIL_SENSOR_UPDATED_TEMPERATURE else math.nan

@@ -249,7 +249,7 @@ class EscNodes:
         self._started(now_s)
         self._update_timeouts(now_s)
         node = self._node
-        frames = []
+        frames: list[CanFrame] = []
         for k, esc in enumerate(self._escs if now_s >= self._status.next_s else ()):
             if node.is_silent(esc.node_id) or not self._status.due(k, now_s):
                 continue

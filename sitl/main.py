@@ -87,7 +87,7 @@ class BusTap:
     ``last_protocol_error``), as the nodes count theirs.
     """
 
-    def __init__(self, on_raw_command: Callable[[float], None], drop: FrameDropFilter | None = None) -> None:
+    def __init__(self, on_raw_command: Callable[[float], object], drop: FrameDropFilter | None = None) -> None:
         self._watch = Reassembler((RAW_COMMAND,))
         self._on_raw_command = on_raw_command
         self._drop = drop

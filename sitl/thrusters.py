@@ -75,7 +75,7 @@ class ThrusterBank:
         self._tc = tuple(float(t.time_constant_s) for t in thrusters)
         self._curve = tuple(t.curve for t in thrusters)
         self.n = n
-        self._h = None
+        self._h: float | None = None
         self._a: list[float] = []
         self._b: list[float] = []
         self.reset()

@@ -394,8 +394,8 @@ def realtime_figures() -> list[Figure]:
                     if load == "busy":
                         busy = _busy_loop(window_s * _windows() + 5.0)
                         session.serve(0.5)
-                    rows = {"rate": [], "p50": [], "p99": [], "max": []}
-                    cpu = {"plant": [], "autopilot": []}
+                    rows: dict[str, list[float]] = {"rate": [], "p50": [], "p99": [], "max": []}
+                    cpu: dict[str, list[float]] = {"plant": [], "autopilot": []}
                     for _ in range(_windows()):
                         pids = {"plant": session.stack.plant.pid, "autopilot": session.stack.autopilot.pid}
                         c0 = {k: _cpu_s(p) for k, p in pids.items()}

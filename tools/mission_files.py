@@ -88,7 +88,7 @@ def parse_wpl(text: str, path: PathLike = "<wpl>") -> Mission:
         first = lines[0].strip() if lines else ""
         raise ConfigError(f"{path}:1: expected the header {WPL_HEADER!r}, got {first!r} (QGC WPL 100 and PB "
                           f"files: save them again as {WPL_HEADER})")
-    items = []
+    items: list[MissionItem] = []
     for lineno, line in enumerate(lines[1:], start=2):
         line = line.strip()
         if not line or line.startswith("#"):

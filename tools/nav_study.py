@@ -79,7 +79,7 @@ def survey(case: str, *, seed: int = 1, duration_s: float = SURVEY_S, lost_at_s:
     every = int(round(rate / 10.0))
     times, horiz, vel, att, head = [], [], [], [], []
     distance, locked = 0.0, 0
-    first = {}  # health -> first time
+    first: dict[str, float] = {}  # health -> first time
     for k, motion in enumerate(lawnmower().run(rate_hz=rate, duration_s=duration_s)):
         r = bank.update(motion)
         for sample in (r.imu, r.pressure, r.magnetometer, r.dvl, r.gps):

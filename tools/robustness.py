@@ -179,7 +179,7 @@ def evaluate(case: str, vehicle: str, truth, controller, starts: Sequence[float]
     inertia = [i for i, n in enumerate(names) if n.startswith("m_") and not n.startswith("m_dist_")]
     nominal = theta[0, inertia]
     slack = 1e-9 * np.maximum(1.0, np.abs(upper - lower))
-    out = []
+    out: list[MoveResult] = []
     for (position, q), t0 in zip(_target_poses((1.0, 0.0, 0.0, 0.0)), starts):
         sel = (truth.time_s >= t0) & (truth.time_s <= t0 + MOVE_S)
         t = truth.time_s[sel] - t0

@@ -529,7 +529,7 @@ class Stack:
         wall = 0.0 if self.started_wall_s is None else time.monotonic() - self.started_wall_s
         tel = self.monitor.telemetry() if self.monitor is not None else None
         hb = tel.heartbeat if tel is not None else None
-        named = dict(tel.named_values) if tel is not None else {}
+        named: dict[str, float] = dict(tel.named_values) if tel is not None else {}
         sim_t = last_truth_time_s(self.truth_log_path()) if self.plant_starts else None
         rtf = None
         if sim_t is not None:

@@ -37,7 +37,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -158,7 +158,7 @@ class TlogWriter:
 
     def __init__(self, path: Path | str, wall_clock: Clock = time.time, flush_interval_s: float = 1.0) -> None:
         try:
-            self._file = open(path, "ab")
+            self._file: BinaryIO | None = open(path, "ab")
         except OSError as ex:
             raise LinkError(f"cannot open telemetry log {path}: {ex}") from ex
         self._wall_clock = wall_clock

@@ -38,8 +38,11 @@ class GcsStats(Protocol):
 class GcsLinks(Protocol):
     """The ground-station links (uuv_autopilot.mavlink_gcs.GroundStation)."""
 
-    schedulers: Sequence[IntervalScheduler]
-    stats: GcsStats
+    @property
+    def schedulers(self) -> Sequence[IntervalScheduler]: ...
+
+    @property
+    def stats(self) -> GcsStats: ...
 
     def poll(self, now_s: float) -> list[Inbound]: ...
 
@@ -65,7 +68,8 @@ class SimLink(Protocol):
 class ThrusterBus(Protocol):
     """The CAN link to the thrusters' ESCs (uuv_autopilot.can_link.CanLink)."""
 
-    last_values: tuple[int, ...]
+    @property
+    def last_values(self) -> tuple[int, ...]: ...
 
     def send_thrust(self, command_n: Sequence[float], failed: frozenset[int], now_s: float) -> None: ...
 

@@ -173,6 +173,7 @@ def run(args: argparse.Namespace) -> int:
         esc_count = max(t.esc_index for t in vehicle.thrusters) + 1
         can = CanLink(bus.bus, outputs=tuple((t.esc_index, t.curve) for t in vehicle.thrusters), esc_count=esc_count,
                       node_id=args.node_id, status_timeout_s=status_timeout, recorder=bus.recorder)
+        clock: LockstepClock | WallClock
         if args.clock == "lockstep":
             clock = LockstepClock(now=time.monotonic)
         else:

@@ -32,6 +32,7 @@ from uuv_autopilot.gnc.controller import AdaptationSettings, Controller, Control
 from uuv_autopilot.gnc.lyapunov_w import WKind, WShape
 from uuv_autopilot.gnc.model import Model
 from uuv_autopilot.gnc.regressor import ParameterGroup, Regressor
+from uuv_autopilot.gnc.vec import Vec6
 from uuv_autopilot.mission.tasks import AutoSettings
 from uuv_autopilot.modes import ModeSettings, producible_wrench
 from uuv_autopilot.params import PARAM_DEFS, ParamDef, ParamSnapshot, with_defaults
@@ -128,7 +129,7 @@ def param_defs_for(ctx: VehicleContext) -> tuple[ParamDef, ...]:
     return with_defaults(PARAM_DEFS, vehicle_defaults(ctx), origin=origin)
 
 
-def _reference_motion(p: ParamSnapshot) -> tuple[tuple[float, ...], tuple[float, ...]]:
+def _reference_motion(p: ParamSnapshot) -> tuple[Vec6, Vec6]:
     """Per body axis [u v w p q r]: the reference speed and acceleration limits (SI)."""
     horizontal = float(p.get("WPNAV_SPEED")) / 100.0
     vertical = min(float(p.get("WPNAV_SPEED_UP")), float(p.get("WPNAV_SPEED_DN"))) / 100.0

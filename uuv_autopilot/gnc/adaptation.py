@@ -65,12 +65,19 @@ from uuv_autopilot.gnc.vec import Vec6
 
 
 class KinematicReference(Protocol):
-    """What the adaptive law needs from the tracking law (control.VirtualReference has it)."""
+    """What the adaptive law needs from the tracking law (control.VirtualReference has it); read only."""
 
-    nu_r: Sequence[float]
-    nu_r_dot: Sequence[float]
-    s: Sequence[float]
-    kd_s: Sequence[float]
+    @property
+    def nu_r(self) -> Sequence[float]: ...
+
+    @property
+    def nu_r_dot(self) -> Sequence[float]: ...
+
+    @property
+    def s(self) -> Sequence[float]: ...
+
+    @property
+    def kd_s(self) -> Sequence[float]: ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -259,17 +266,17 @@ class AdaptiveLaw:
                 rate.append((x - t) / dt_s)
             return AdaptiveOutput(tau, tuple(rate), False, held), AdaptiveState(tuple(out))
         rate, held = self._rates(theta, g, ref.s)
-        new = [t + dt_s * r for t, r in zip(theta, rate)]
+        stepped = [t + dt_s * r for t, r in zip(theta, rate)]
         if self.projection:
-            lo, hi = self.lower_bounds, self.upper_bounds
+            lower, upper = self.lower_bounds, self.upper_bounds
             for i in range(n):
-                if new[i] < lo[i]:
-                    new[i] = lo[i]
+                if stepped[i] < lower[i]:
+                    stepped[i] = lower[i]
                     held = True
-                elif new[i] > hi[i]:
-                    new[i] = hi[i]
+                elif stepped[i] > upper[i]:
+                    stepped[i] = upper[i]
                     held = True
-        return AdaptiveOutput(tau, tuple(rate), False, held), AdaptiveState(tuple(new))
+        return AdaptiveOutput(tau, tuple(rate), False, held), AdaptiveState(tuple(stepped))
 
     def lyapunov(self, state: AdaptiveState, *, s: Sequence[float], true_model: Model) -> float:
         """V = 1/2 s^T M s + 1/2 theta~^T Gamma theta~ (eq. 45) with the true model's M and theta."""

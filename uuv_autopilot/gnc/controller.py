@@ -62,8 +62,9 @@ class ReferenceSettings:
 
     position_bandwidth_rads: float = 0.5
     position_zeta: float = 1.0
-    max_speed_ms: float | None = None
-    max_accel_ms2: float | None = None
+    # one limit for every axis, or one per NED axis (gnc.reference_position.PositionReference)
+    max_speed_ms: float | tuple[float, float, float] | None = None
+    max_accel_ms2: float | tuple[float, float, float] | None = None
     attitude_bandwidth_rads: float = 1.0
     attitude_zeta: float = 1.0
     max_rate_rads: float | None = None

@@ -319,6 +319,8 @@ def heading_model(*, q: Sequence[float], field_ut: Sequence[float], declination_
 class NavigationFilter:
     """The error-state EKF of the module docstring: ``propagate`` per IMU reading, ``update_*`` per aid."""
 
+    _last_imu: tuple[tuple[float, ...], tuple[float, ...]]  # (specific force, rate), set by the alignment
+
     def __init__(self, config: EstimatorConfig = EstimatorConfig()) -> None:
         self.config = c = config
         ri = np.array(c.imu_position_m)
@@ -369,7 +371,7 @@ class NavigationFilter:
         self._mag_sum = [0.0, 0.0, 0.0]
         self._n_imu = 0
         self._n_mag = 0
-        self._t0 = None
+        self._t0: float | None = None
 
     @property
     def time_s(self) -> float:
@@ -636,7 +638,7 @@ class NavigationFilter:
         att = rot @ P[_TH, _TH] @ rot.T  # of phi = R dtheta: NED axes
         tilt = float(math.sqrt(max(att[0, 0] + att[1, 1], 0.0)))
         heading = float(math.sqrt(max(att[2, 2], 0.0)))
-        missing = frozenset()
+        missing: frozenset[Aid] = frozenset()
         if not self.aligned:
             health = EkfHealth.INITIALISING
         else:

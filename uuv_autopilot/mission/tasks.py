@@ -54,7 +54,7 @@ from uuv_autopilot.targets import TargetLimits, wrap_pi
 # Sub::verify_yaw: the heading counts as reached within 2 degrees
 YAW_TOLERANCE_RAD = math.radians(2.0)
 
-NAMES = {
+NAMES: dict[int, str] = {
     MissionCmd.NAV_WAYPOINT: "WP", MissionCmd.NAV_LOITER_UNLIM: "LoitUnlim", MissionCmd.NAV_LOITER_TURNS: "LoitTurns",
     MissionCmd.NAV_LOITER_TIME: "LoitTime", MissionCmd.NAV_RETURN_TO_LAUNCH: "RTL", MissionCmd.NAV_LAND: "Land",
     MissionCmd.NAV_SPLINE_WAYPOINT: "SplineWP", MissionCmd.NAV_DELAY: "NavDelay",
@@ -317,8 +317,8 @@ def start_nav(item: MissionItem, ctx: StartContext, around: Neighbours) -> NavTa
     if cmd == MissionCmd.NAV_LAND:
         if item.x == 0 and item.y == 0 and item.frame != Frame.LOCAL_NED:
             here = ctx.carrot_m
-            leg = _straight(ctx, (here[0], here[1], ctx.surface_depth_m))
-            return SurfaceTask(item, leg, None, ctx.settings.wp_radius_m)
+            up = _straight(ctx, (here[0], here[1], ctx.surface_depth_m))
+            return SurfaceTask(item, up, None, ctx.settings.wp_radius_m)
         over = (point[0], point[1], ctx.carrot_m[2])
         ascent = StraightLeg(over, (point[0], point[1], ctx.surface_depth_m), ctx.path)
         return SurfaceTask(item, _straight(ctx, over), ascent, ctx.settings.wp_radius_m)

@@ -173,19 +173,23 @@ import difflib
 import math
 import os
 import re
+import sys
 from dataclasses import dataclass
 from dataclasses import field as dataclass_field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
-import tomllib
-
 from protocols.errors import ConfigError
 from uuv_autopilot.gnc.thruster_curve import ThrustCurve
 from uuv_autopilot.gnc.tuning import AdaptationBounds
 from uuv_autopilot.gnc.vec import Vec3, skew
 from uuv_autopilot.vehicles.sensors import SensorSuite, parse_sensors
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # Python 3.10 (requires-python): tomllib is tomli, taken into the standard library in 3.11
+    import tomli as tomllib
 
 Matrix = tuple[tuple[float, ...], ...]
 
