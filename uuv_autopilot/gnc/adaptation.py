@@ -65,12 +65,19 @@ from uuv_autopilot.gnc.vec import Vec6
 
 
 class KinematicReference(Protocol):
-    """What the adaptive law needs from the tracking law (control.VirtualReference has it)."""
+    """What the adaptive law needs from the tracking law (control.VirtualReference has it); read only."""
 
-    nu_r: Sequence[float]
-    nu_r_dot: Sequence[float]
-    s: Sequence[float]
-    kd_s: Sequence[float]
+    @property
+    def nu_r(self) -> Sequence[float]: ...
+
+    @property
+    def nu_r_dot(self) -> Sequence[float]: ...
+
+    @property
+    def s(self) -> Sequence[float]: ...
+
+    @property
+    def kd_s(self) -> Sequence[float]: ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -134,7 +141,8 @@ class AdaptiveLaw:
         theta_ref: Sequence[float] | None = None,
     ) -> None:
         if not isinstance(regressor, Regressor):
-            raise ValueError(f"regressor must be a uuv_autopilot.gnc.regressor.Regressor, not {type(regressor).__name__}")
+            raise ValueError(
+                f"regressor must be a uuv_autopilot.gnc.regressor.Regressor, not {type(regressor).__name__}")
         self.regressor = regressor
         n = regressor.n
         self.gamma, self._gamma_inv_diag, self._gamma_inv = self._gamma(gamma, n)
@@ -245,7 +253,8 @@ class AdaptiveLaw:
             c = -dz * dt_s
             if not self.projection:
                 new = tuple([t + c * a * b for t, a, b in zip(theta, gi, g)])
-                return AdaptiveOutput(tau, tuple([-dz * a * b for a, b in zip(gi, g)]), False, False), AdaptiveState(new)
+                theta_dot = tuple([-dz * a * b for a, b in zip(gi, g)])
+                return AdaptiveOutput(tau, theta_dot, False, False), AdaptiveState(new)
             out, rate, held = [], [], False
             for t, a, b, lo, hi in zip(theta, gi, g, self.lower_bounds, self.upper_bounds):
                 x = t + c * a * b
@@ -257,17 +266,17 @@ class AdaptiveLaw:
                 rate.append((x - t) / dt_s)
             return AdaptiveOutput(tau, tuple(rate), False, held), AdaptiveState(tuple(out))
         rate, held = self._rates(theta, g, ref.s)
-        new = [t + dt_s * r for t, r in zip(theta, rate)]
+        stepped = [t + dt_s * r for t, r in zip(theta, rate)]
         if self.projection:
-            lo, hi = self.lower_bounds, self.upper_bounds
+            lower, upper = self.lower_bounds, self.upper_bounds
             for i in range(n):
-                if new[i] < lo[i]:
-                    new[i] = lo[i]
+                if stepped[i] < lower[i]:
+                    stepped[i] = lower[i]
                     held = True
-                elif new[i] > hi[i]:
-                    new[i] = hi[i]
+                elif stepped[i] > upper[i]:
+                    stepped[i] = upper[i]
                     held = True
-        return AdaptiveOutput(tau, tuple(rate), False, held), AdaptiveState(tuple(new))
+        return AdaptiveOutput(tau, tuple(rate), False, held), AdaptiveState(tuple(stepped))
 
     def lyapunov(self, state: AdaptiveState, *, s: Sequence[float], true_model: Model) -> float:
         """V = 1/2 s^T M s + 1/2 theta~^T Gamma theta~ (eq. 45) with the true model's M and theta."""

@@ -62,8 +62,9 @@ class ReferenceSettings:
 
     position_bandwidth_rads: float = 0.5
     position_zeta: float = 1.0
-    max_speed_ms: float | None = None
-    max_accel_ms2: float | None = None
+    # one limit for every axis, or one per NED axis (gnc.reference_position.PositionReference)
+    max_speed_ms: float | tuple[float, float, float] | None = None
+    max_accel_ms2: float | tuple[float, float, float] | None = None
     attitude_bandwidth_rads: float = 1.0
     attitude_zeta: float = 1.0
     max_rate_rads: float | None = None
@@ -157,7 +158,8 @@ class Controller:
             if allocator is None or lag.n != allocator.n_thrusters:
                 raise ValueError("a rotor-lag compensator needs an allocator with as many thrusters")
             if abs(lag.dt_s - settings.dt_s) > 1e-12 * settings.dt_s:
-                raise ValueError(f"the compensator's period {lag.dt_s} s differs from the controller's {settings.dt_s} s")
+                raise ValueError(
+                    f"the compensator's period {lag.dt_s} s differs from the controller's {settings.dt_s} s")
         self.lag = lag
         # a sampled law needs the clamped attitude gain bounded by the rate (WShape.for_sample_time)
         gains = settings.gains
@@ -229,12 +231,14 @@ class Controller:
         adaptive = None
         if self.adaptive_law is not None:
             kept = state.adaptive
-            same = old.adaptive_law is not None and old.adaptive_law.regressor.names == self.adaptive_law.regressor.names
+            same = (old.adaptive_law is not None
+                    and old.adaptive_law.regressor.names == self.adaptive_law.regressor.names)
             theta = kept.theta_hat if same and kept is not None else self.settings.adaptation.theta0
             adaptive = self.adaptive_law.initial_state(theta)
         rotor = None
         if self.lag is not None:
-            rotor = state.rotor if state.rotor is not None and len(state.rotor.thrust_n) == self.lag.n else self.lag.reset()
+            rotor = (state.rotor if state.rotor is not None and len(state.rotor.thrust_n) == self.lag.n
+                     else self.lag.reset())
         return ControllerState(state.position_ref, state.attitude_ref, adaptive, rotor)
 
     def track(
