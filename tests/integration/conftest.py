@@ -11,8 +11,6 @@ import sys
 import time
 from pathlib import Path
 
-os.environ["MAVLINK20"] = "1"  # before pymavlink.mavutil is imported anywhere
-
 import pytest
 from fake_autopilot import REPO, can_port, multicast_bus
 

@@ -20,8 +20,6 @@ import time
 
 import numpy as np
 import pytest
-
-os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 from stack_harness import (  # noqa: E402
     REF_ATT_BW_RADS,

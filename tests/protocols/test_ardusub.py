@@ -2,10 +2,7 @@
 
 import ast
 import math
-import os
 from pathlib import Path
-
-os.environ.setdefault("MAVLINK20", "1")
 
 import pytest
 from pymavlink import mavutil

@@ -1,8 +1,6 @@
 """The mission vocabulary against pymavlink's own tables."""
 
-import os
 
-os.environ.setdefault("MAVLINK20", "1")
 
 import pytest  # noqa: E402
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402

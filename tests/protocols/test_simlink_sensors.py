@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
-
-os.environ.setdefault("MAVLINK20", "1")  # before pymavlink.mavutil is imported anywhere
 
 import numpy as np
 import pytest

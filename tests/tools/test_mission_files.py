@@ -3,9 +3,6 @@
 import dataclasses
 import json
 import math
-import os
-
-os.environ.setdefault("MAVLINK20", "1")
 
 import pytest  # noqa: E402
 from pymavlink import mavutil, mavwp  # noqa: E402

@@ -1,10 +1,7 @@
 """GcsLink over real UDP sockets with a pymavlink client: transport, signing, robustness, tlog."""
 
-import os
 import random
 import time
-
-os.environ["MAVLINK20"] = "1"
 
 import pytest
 from pymavlink import mavutil

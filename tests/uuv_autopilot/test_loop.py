@@ -4,11 +4,8 @@ send_thrust/send_zero/resend/lost_escs)."""
 
 import itertools
 import math
-import os
 import random
 import socket
-
-os.environ.setdefault("MAVLINK20", "1")
 
 import can
 import pytest

@@ -20,10 +20,7 @@ stations behave as the clients the issue names:
 from __future__ import annotations
 
 import abc
-import os
 import random
-
-os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink  # noqa: E402
 

@@ -1,9 +1,6 @@
 """Inbound mission messages from real pymavlink bytes, and the outbound encoders parsed back by pymavlink."""
 
 import math
-import os
-
-os.environ.setdefault("MAVLINK20", "1")
 
 import pytest  # noqa: E402
 from pymavlink.dialects.v10 import ardupilotmega as mavlink1  # noqa: E402
