@@ -34,7 +34,10 @@ import socket
 import sys
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from datetime import datetime
+
+import can
 
 from protocols.canbus import add_bus_arguments, bus_configs_from_args, open_bus
 from protocols.dronecan import ESC_COMMAND_TIMEOUT_S, ESC_STATUS_RATE_HZ
@@ -175,7 +178,8 @@ class PlantRunner:
     def _done(self) -> bool:
         return self.stop_requested or (self.duration_s is not None and self.plant.time_s >= self.duration_s - 1e-12)
 
-    def _send_odometry(self) -> None:
+    def send_odometry(self) -> None:
+        """ODOMETRY of the plant's (noisy) state now (lockstep rule 1)."""
         s = self.noise.apply(self.plant.state)
         self.sender.send(
             self.encoder.encode(
@@ -206,15 +210,26 @@ class PlantRunner:
             p = self.plant
             self.truth.write(p.time_s, p.state, p.bank.thrust_n, p.bank.command, self.tap.raw_commands, self.stalled)
 
-    def _period_end(self) -> None:
+    def advance_period(self) -> None:
+        """Apply the ESCs' commands and simulate one sim-link period (lockstep rule 3, up to the next ODOMETRY)."""
+        self._apply_commands(zero=False)
+        for _ in range(self.n):
+            self.plant.step()
+
+    def end_period(self) -> None:
+        """After the period's ODOMETRY: the ESCs' Status and NodeStatus due now, one truth-log row."""
+        self._publish()
+        self._log_row()
+
+    def start(self) -> None:
+        """The state at t = 0 published and logged (what both clocks do first)."""
         self._publish()
         self._log_row()
 
     # -- the clocks
 
     def run(self) -> None:
-        self._publish()
-        self._log_row()
+        self.start()
         if self.lockstep:
             self._run_lockstep()
         else:
@@ -226,7 +241,7 @@ class PlantRunner:
         clock = RealTimeClock(plant.h)
         clock.start()
         if not until_answer:
-            self._send_odometry()
+            self.send_odometry()
         while not self._done():
             self.esc.poll(plant.time_s)
             self._apply_commands(zero=until_answer)
@@ -236,7 +251,7 @@ class PlantRunner:
                 self._log_row()
                 if until_answer and self.gate.phase is LockstepPhase.ANSWERED:
                     return
-                self._send_odometry()
+                self.send_odometry()
             left = clock.remaining()
             if left > 0.0:
                 time.sleep(left)
@@ -258,7 +273,7 @@ class PlantRunner:
 
     def _run_lockstep(self) -> None:
         plant, gate, esc = self.plant, self.gate, self.esc
-        self._send_odometry()
+        self.send_odometry()
         gate.odometry_sent(time.monotonic())
         first = True
         pacer = None
@@ -278,7 +293,7 @@ class PlantRunner:
                         if not waiting_reported:
                             log.info("lockstep: waiting for the autopilot to answer ODOMETRY at t = 0")
                             waiting_reported = True
-                        self._send_odometry()
+                        self.send_odometry()
                         resend_at = now + FIRST_ANSWER_RESEND_S
                 elif gate.check(now):
                     self._stall()
@@ -288,15 +303,13 @@ class PlantRunner:
                 self._hear_out()
                 first = False
                 pacer = self._pacer()
-            self._apply_commands(zero=False)
-            for _ in range(self.n):
-                plant.step()
+            self.advance_period()
             if not self._done():
                 if pacer is not None:
                     self._pace(pacer)
-                self._send_odometry()
+                self.send_odometry()
                 gate.odometry_sent(time.monotonic())
-            self._period_end()
+            self.end_period()
 
     def _pacer(self) -> RealTimeClock | None:
         """With max_speed, a clock whose ticks are one sim-link period / max_speed of wall time apart."""
@@ -337,7 +350,7 @@ class PlantRunner:
         if self.gate.phase is LockstepPhase.ANSWERED:
             log.warning("lockstep: RawCommands resumed at t = %.3f s; back to lockstep", self.plant.time_s)
             self._hear_out()
-            self._send_odometry()
+            self.send_odometry()
             self.gate.odometry_sent(time.monotonic())
 
 
@@ -497,6 +510,71 @@ def _initial_state(args) -> tuple[float, ...]:
     return (0.0, 0.0, args.initial_depth) + tuple(q) + (0.0,) * 6
 
 
+@dataclass(frozen=True)
+class PlantSetup:
+    """The simulated vehicle of one run: its (perturbed) parameters, faults, state noise, CAN loss, start state.
+
+    uuv-plant builds it from its flags (:func:`plant_setup`); a campaign draws one per run (tools.campaign).
+    noise and drop carry their seeded generators, so a setup flies once.
+    """
+
+    params: PlantParameters
+    config: PlantConfig
+    noise: StateNoise
+    drop: FrameDropFilter | None
+    initial_state: tuple[float, ...]
+
+
+def plant_setup(args: argparse.Namespace, vehicle) -> PlantSetup:
+    """The setup uuv-plant's flags describe; ConfigError naming the flag that is wrong."""
+    failures = tuple(Failure(_thruster_index(vehicle, k), t) for k, t in args.fail_thruster)
+    try:
+        config = PlantConfig(
+            physics_rate_hz=args.physics_rate,
+            current_ned_ms=tuple(args.current),
+            floor_depth_m=args.floor_depth,
+            failures=failures,
+        )
+    except ValueError as ex:
+        raise ConfigError(str(ex)) from None
+    # one generator per purpose, so that e.g. turning noise on leaves the model error unchanged
+    params = perturb_model(PlantParameters.from_vehicle(vehicle), args.model_error,
+                           random.Random(f"{args.seed}:model-error"))
+    noise = StateNoise(_noise(args.state_noise), random.Random(f"{args.seed}:state-noise"))
+    drop = FrameDropFilter(args.can_drop, random.Random(f"{args.seed}:can-drop")) if args.can_drop else None
+    return PlantSetup(params, config, noise, drop, _initial_state(args))
+
+
+def plant_runner(vehicle, setup: PlantSetup, bus: can.BusABC, sender, *, steps_per_period: int, lockstep: bool,
+                 reset_counter: int, esc_status_rate_hz: float = ESC_STATUS_RATE_HZ,
+                 esc_timeout_s: float = ESC_COMMAND_TIMEOUT_S, truth: TruthLogWriter | None = None,
+                 recorder: can.Listener | None = None, duration_s: float | None = None,
+                 max_speed: float | None = None) -> PlantRunner:
+    """The plant, its ESC nodes on bus, the sim link to sender (anything with send(bytes)): uuv-plant's loop."""
+    plant = Plant(setup.params, vehicle.thrusters, setup.config)
+    try:
+        plant.reset(setup.initial_state)
+    except ValueError as ex:
+        raise ConfigError(f"initial state: {ex}") from None
+    gate = LockstepGate(esc_timeout_s)
+    tap = BusTap(gate.command_received, setup.drop)
+    readings = EscReadings(plant)
+    esc = EscNodes(
+        bus,
+        esc_indices=[t.esc_index for t in vehicle.thrusters],
+        state_provider=readings,
+        status_rate_hz=esc_status_rate_hz,
+        command_timeout_s=esc_timeout_s,
+        recorder=recorder,
+        admit=tap,
+    )
+    return PlantRunner(
+        plant=plant, esc=esc, readings=readings, tap=tap, gate=gate, sender=sender, noise=setup.noise, truth=truth,
+        steps_per_period=steps_per_period, lockstep=lockstep, reset_counter=reset_counter,
+        duration_s=duration_s, max_speed=max_speed,
+    )
+
+
 def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     vehicle = load_vehicle(args.vehicle)
     ratio = args.physics_rate / args.odometry_rate
@@ -514,26 +592,7 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         bind = parse_endpoint(args.sim_bind) if args.sim_bind else None
     except ValueError as ex:
         raise ConfigError(f"--sim-bind: {ex}") from None
-    failures = tuple(Failure(_thruster_index(vehicle, k), t) for k, t in args.fail_thruster)
-    try:
-        config = PlantConfig(
-            physics_rate_hz=args.physics_rate,
-            current_ned_ms=tuple(args.current),
-            floor_depth_m=args.floor_depth,
-            failures=failures,
-        )
-    except ValueError as ex:
-        raise ConfigError(str(ex)) from None
-    # one generator per purpose, so that e.g. turning noise on leaves the model error unchanged
-    params = perturb_model(PlantParameters.from_vehicle(vehicle), args.model_error,
-                           random.Random(f"{args.seed}:model-error"))
-    noise = StateNoise(_noise(args.state_noise), random.Random(f"{args.seed}:state-noise"))
-    drop = FrameDropFilter(args.can_drop, random.Random(f"{args.seed}:can-drop")) if args.can_drop else None
-    plant = Plant(params, vehicle.thrusters, config)
-    try:
-        plant.reset(_initial_state(args))
-    except ValueError as ex:
-        raise ConfigError(f"initial state: {ex}") from None
+    setup = plant_setup(args, vehicle)
     reset_counter = args.reset_counter if args.reset_counter is not None else (time.time_ns() // 1_000_000) & 0xFF
     log_path = _log_path(args)
 
@@ -542,36 +601,23 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     truth = None
     try:
         opened = open_bus(bus_configs_from_args(args))
-        gate = LockstepGate(args.esc_timeout)
-        indices = [t.esc_index for t in vehicle.thrusters]
-        tap = BusTap(gate.command_received, drop)
-        readings = EscReadings(plant)
-        esc = EscNodes(
-            opened.bus,
-            esc_indices=indices,
-            state_provider=readings,
-            status_rate_hz=args.esc_status_rate,
-            command_timeout_s=args.esc_timeout,
-            recorder=opened.recorder,
-            admit=tap,
-        )
         if log_path is not None:
             try:
                 truth = TruthLogWriter(
                     log_path,
                     TruthLogHeader(
                         vehicle=vehicle.name, thrusters=tuple(t.name for t in vehicle.thrusters),
-                        esc_indices=tuple(indices), physics_rate_hz=args.physics_rate,
+                        esc_indices=tuple(t.esc_index for t in vehicle.thrusters), physics_rate_hz=args.physics_rate,
                         odometry_rate_hz=args.odometry_rate, clock=args.clock, seed=args.seed,
                         model_error=args.model_error, command=shlex.join(["uuv-plant", *argv]),
                     ),
                 )
             except OSError as ex:
                 raise ConfigError(f"cannot write the truth log {log_path}: {ex.strerror or ex}") from ex
-        runner = PlantRunner(
-            plant=plant, esc=esc, readings=readings, tap=tap, gate=gate, sender=sender, noise=noise, truth=truth,
-            steps_per_period=n, lockstep=args.clock == "lockstep", reset_counter=reset_counter,
-            duration_s=args.duration, max_speed=args.max_speed,
+        runner = plant_runner(
+            vehicle, setup, opened.bus, sender, steps_per_period=n, lockstep=args.clock == "lockstep",
+            reset_counter=reset_counter, esc_status_rate_hz=args.esc_status_rate, esc_timeout_s=args.esc_timeout,
+            truth=truth, recorder=opened.recorder, duration_s=args.duration, max_speed=args.max_speed,
         )
 
         def stop(signum, frame):
@@ -589,10 +635,10 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         wall = time.monotonic() - wall0
         log.info(
             "stopped at t = %.3f s after %.2f s wall (%.1fx real time): %d RawCommands, %d lockstep stalls%s%s",
-            plant.time_s, wall, plant.time_s / wall if wall > 0 else math.inf, tap.raw_commands, gate.stalls,
-            f", {drop.dropped} CAN frames dropped" if drop else "",
-            f", {tap.protocol_errors} malformed RawCommands (last: {tap.last_protocol_error})"
-            if tap.protocol_errors else "",
+            runner.plant.time_s, wall, runner.plant.time_s / wall if wall > 0 else math.inf, runner.tap.raw_commands,
+            runner.gate.stalls, f", {setup.drop.dropped} CAN frames dropped" if setup.drop else "",
+            f", {runner.tap.protocol_errors} malformed RawCommands (last: {runner.tap.last_protocol_error})"
+            if runner.tap.protocol_errors else "",
         )
     finally:
         if truth is not None:

@@ -129,35 +129,72 @@ class PlantParameters:
         return cls(Model.from_vehicle(vehicle), (1.0,) * len(vehicle.thrusters), float(vehicle.hull_height_m))
 
 
+@dataclass(frozen=True)
+class ModelFactors:
+    """Factors on the vehicle file's parameters, one per element of each group (1.0: as the file says).
+
+    inertia scales M by a congruence, M'_ij = sqrt(f_i f_j) M_ij, so M stays symmetric positive definite and
+    its diagonal scales by f_i exactly; weight scales W and B together (a neutral vehicle stays neutral),
+    buoyancy B alone; cg and cb scale r_g and r_b; thrust each thruster's gain.
+    """
+
+    inertia: tuple[float, ...] = (1.0,) * 6
+    damping_linear: tuple[float, ...] = (1.0,) * 6
+    damping_quadratic: tuple[float, ...] = (1.0,) * 6
+    weight: float = 1.0
+    buoyancy: float = 1.0
+    cg: tuple[float, ...] = (1.0,) * 3
+    cb: tuple[float, ...] = (1.0,) * 3
+    thrust: tuple[float, ...] | None = None  # None: every thruster 1.0
+
+    def __post_init__(self) -> None:
+        sizes = {"inertia": 6, "damping_linear": 6, "damping_quadratic": 6, "cg": 3, "cb": 3}
+        for name, size in sizes.items():
+            if len(getattr(self, name)) != size:
+                raise ValueError(f"model factors {name}: {size} factors expected, got {len(getattr(self, name))}")
+        for name in ("inertia", "damping_linear", "damping_quadratic", "weight", "buoyancy", "thrust"):
+            value = getattr(self, name)
+            for f in (value if isinstance(value, tuple) else () if value is None else (value,)):
+                if not (f > 0.0 and math.isfinite(f)):
+                    raise ValueError(f"model factor {name} must be a finite number > 0, got {f!r}")
+
+
+def scale_model(params: PlantParameters, f: ModelFactors) -> PlantParameters:
+    """params with every group scaled by its factors (ModelFactors)."""
+    m = params.model
+    if f.thrust is not None and len(f.thrust) != len(params.thrust_gains):
+        raise ValueError(f"model factors thrust: {len(params.thrust_gains)} thrusters, {len(f.thrust)} factors")
+    s = [math.sqrt(x) for x in f.inertia]
+    M = tuple(tuple(s[i] * s[j] * m.M[i][j] for j in range(6)) for i in range(6))
+    model = Model(
+        M=M,
+        d_lin=tuple(v * k for v, k in zip(m.d_lin, f.damping_linear)),
+        d_quad=tuple(v * k for v, k in zip(m.d_quad, f.damping_quadratic)),
+        W=m.W * f.weight, B=m.B * f.weight * f.buoyancy,
+        r_g=tuple(v * k for v, k in zip(m.r_g, f.cg)), r_b=tuple(v * k for v, k in zip(m.r_b, f.cb)),
+    )
+    gains = params.thrust_gains if f.thrust is None else tuple(g * k for g, k in zip(params.thrust_gains, f.thrust))
+    return PlantParameters(model, gains, params.hull_height_m)
+
+
 def perturb_model(params: PlantParameters, fraction: float, rng: Rng) -> PlantParameters:
     """Parameters scaled by independent random factors in [1 - fraction, 1 + fraction].
 
-    Draw order (fixed, so a seed gives the same plant): six factors f_i for M,
-    applied as a congruence M'_ij = sqrt(f_i f_j) M_ij (M stays symmetric positive
-    definite and its diagonal scales by f_i exactly); six for d_lin; six for d_quad;
-    one common factor for W and B (a neutral vehicle stays neutral); three each
-    for r_g and r_b; one per thruster for its thrust gain.
+    Draw order (fixed, so a seed gives the same plant): six factors for M (inertia, see
+    ModelFactors); six for d_lin; six for d_quad; one common factor for W and B; three
+    each for r_g and r_b; one per thruster for its thrust gain.
     """
     if not 0.0 <= fraction < 1.0:
         raise ValueError(f"model error fraction must be in [0, 1), e.g. 0.3 for +-30 %, got {fraction!r}")
     if fraction == 0.0:
         return params
 
-    def draw() -> float:
-        return rng.uniform(1.0 - fraction, 1.0 + fraction)
+    def draw(n: int) -> tuple[float, ...]:
+        return tuple(rng.uniform(1.0 - fraction, 1.0 + fraction) for _ in range(n))
 
-    m = params.model
-    fm = [draw() for _ in range(6)]
-    s = [math.sqrt(f) for f in fm]
-    M = tuple(tuple(s[i] * s[j] * m.M[i][j] for j in range(6)) for i in range(6))
-    d_lin = tuple(v * draw() for v in m.d_lin)
-    d_quad = tuple(v * draw() for v in m.d_quad)
-    fw = draw()
-    r_g = tuple(v * draw() for v in m.r_g)
-    r_b = tuple(v * draw() for v in m.r_b)
-    gains = tuple(g * draw() for g in params.thrust_gains)
-    model = Model(M=M, d_lin=d_lin, d_quad=d_quad, W=m.W * fw, B=m.B * fw, r_g=r_g, r_b=r_b)
-    return PlantParameters(model, gains, params.hull_height_m)
+    factors = ModelFactors(inertia=draw(6), damping_linear=draw(6), damping_quadratic=draw(6), weight=draw(1)[0],
+                           cg=draw(3), cb=draw(3), thrust=draw(len(params.thrust_gains)))
+    return scale_model(params, factors)
 
 
 @dataclass(frozen=True)

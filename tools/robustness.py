@@ -67,6 +67,21 @@ HOLD_S = 10.0
 POSITION_TOL_M = 0.1
 ANGLE_TOL_DEG = 3.0
 ARM_DEPTH_M = 1.0  # where the vehicle is held before the first move
+SETTLE_S = 10.0  # how long it is held there
+
+
+@dataclass(frozen=True)
+class Timing:
+    """How long each move lasts, by when it must be reached, the hold window it is judged on, the first hold."""
+
+    move_s: float = MOVE_S
+    reach_s: float = REACH_S
+    hold_s: float = HOLD_S
+    settle_s: float = SETTLE_S
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.hold_s <= self.move_s and 0.0 < self.reach_s and self.settle_s >= 0.0):
+            raise ValueError(f"robustness timing needs 0 < hold_s <= move_s, reach_s > 0, settle_s >= 0; got {self}")
 
 
 @dataclass(frozen=True)
@@ -114,19 +129,24 @@ class MoveResult:
     hold_saturated: int  # saturated control periods in the hold window
     theta_in_bounds: bool
     theta_excursion: float  # largest |theta^ / nominal| of the inertias in the move (how far adaptation went)
+    rms_position_m: float = math.nan  # over the whole move
+    rms_angle_deg: float = math.nan
+    max_position_m: float = math.nan
+    max_angle_deg: float = math.nan
+    reach_limit_s: float = REACH_S
 
     @property
     def passed(self) -> bool:
-        return (self.reached_s is not None and self.reached_s <= REACH_S and self.hold_saturated == 0
+        return (self.reached_s is not None and self.reached_s <= self.reach_limit_s and self.hold_saturated == 0
                 and self.theta_in_bounds)
 
 
-def _target_poses(start_q: Quat) -> list[tuple[Vec3, Quat]]:
+def _target_poses(start_q: Quat, moves: Sequence[Move] = MOVES) -> list[tuple[Vec3, Quat]]:
     """The pose each move asks for: positions carry over, attitudes carry over unless a move sets them."""
     poses = []
     position: Vec3 = (0.0, 0.0, ARM_DEPTH_M)
     q = start_q
-    for m in MOVES:
+    for m in moves:
         if m.position_ned_m is not None:
             position = m.position_ned_m
         if m.yaw_deg is not None:
@@ -148,40 +168,52 @@ def fly_case(vehicle: str, case: Case, log_dir: Path, *, wall_timeout_s: float =
     """One case through a fresh stack; the results of its moves."""
     flight = Flight(log_dir, vehicle=vehicle, clock="lockstep", plant_args=case.plant_args,
                     bus=BusChoice.parse("udp_multicast"))
-    starts: list[float] = []
     with flight:
-        flight.run_for(0.5, wall_timeout_s=wall_timeout_s)
-        flight.arm_guided()
-        hold = flight.sim_time()
-        for _ in range(3):
-            flight.gcs.send_position_target((0.0, 0.0, ARM_DEPTH_M), yaw_rad=0.0)
-            flight.pump(0.02)
-        flight.run_until(hold + 10.0, wall_timeout_s=wall_timeout_s)
-        for move in MOVES:
-            starts.append(flight.sim_time())
-            for _ in range(3):
-                if move.q is not None:
-                    flight.gcs.send_attitude_target(move.q)
-                else:
-                    yaw = None if move.yaw_deg is None else math.radians(move.yaw_deg)
-                    flight.gcs.send_position_target(move.position_ned_m, yaw_rad=yaw)
-                flight.pump(0.02)
-            flight.run_until(starts[-1] + MOVE_S, wall_timeout_s=wall_timeout_s)
+        starts = fly_moves(flight, wall_timeout_s=wall_timeout_s)
         truth = flight.truth()
         controller = read_log(flight.stack.controller_log_path)
     return evaluate(case.name, vehicle, truth, controller, starts)
 
 
-def evaluate(case: str, vehicle: str, truth, controller, starts: Sequence[float]) -> list[MoveResult]:
+def fly_moves(flight, moves: Sequence[Move] = MOVES, timing: Timing = Timing(), *,
+              wall_timeout_s: float = 600.0) -> list[float]:
+    """Arm in GUIDED, hold at ARM_DEPTH_M, then each move for timing.move_s; the simulation time each move began.
+
+    flight: a tools.flight.Flight (the two-process stack) or a tools.campaign.inprocess.InProcessFlight.
+    """
+    starts: list[float] = []
+    flight.run_for(0.5, wall_timeout_s=wall_timeout_s)
+    flight.arm_guided()
+    hold = flight.sim_time()
+    for _ in range(3):
+        flight.gcs.send_position_target((0.0, 0.0, ARM_DEPTH_M), yaw_rad=0.0)
+        flight.pump(0.02)
+    flight.run_until(hold + timing.settle_s, wall_timeout_s=wall_timeout_s)
+    for move in moves:
+        starts.append(flight.sim_time())
+        for _ in range(3):
+            if move.q is not None:
+                flight.gcs.send_attitude_target(move.q)
+            else:
+                yaw = None if move.yaw_deg is None else math.radians(move.yaw_deg)
+                flight.gcs.send_position_target(move.position_ned_m, yaw_rad=yaw)
+            flight.pump(0.02)
+        flight.run_until(starts[-1] + timing.move_s, wall_timeout_s=wall_timeout_s)
+    return starts
+
+
+def evaluate(case: str, vehicle: str, truth, controller, starts: Sequence[float], moves: Sequence[Move] = MOVES,
+             timing: Timing = Timing()) -> list[MoveResult]:
     """The results of the moves started at starts (simulation time), from the truth and controller logs."""
     names, lower, upper = _bounds(vehicle)
     theta = np.column_stack([controller[f"theta_{n}"] for n in names])
     inertia = [i for i, n in enumerate(names) if n.startswith("m_") and not n.startswith("m_dist_")]
     nominal = theta[0, inertia]
     slack = 1e-9 * np.maximum(1.0, np.abs(upper - lower))
+    move_s, hold_s = timing.move_s, timing.hold_s
     out = []
-    for (position, q), t0 in zip(_target_poses((1.0, 0.0, 0.0, 0.0)), starts):
-        sel = (truth.time_s >= t0) & (truth.time_s <= t0 + MOVE_S)
+    for (position, q), t0, move in zip(_target_poses((1.0, 0.0, 0.0, 0.0), moves), starts, moves):
+        sel = (truth.time_s >= t0) & (truth.time_s <= t0 + move_s)
         t = truth.time_s[sel] - t0
         e_pos = np.linalg.norm(truth.position_ned_m[sel] - np.array(position), axis=1)
         e_ang = np.array([math.degrees(error_angle(error_quaternion(q, tuple(row)))) for row in truth.q[sel]])
@@ -192,15 +224,17 @@ def evaluate(case: str, vehicle: str, truth, controller, starts: Sequence[float]
             reached = float(t[outside[-1] + 1])
         else:
             reached = None
-        hold = t >= MOVE_S - HOLD_S
-        csel = (controller["time_s"] >= t0) & (controller["time_s"] <= t0 + MOVE_S)
-        chold = csel & (controller["time_s"] >= t0 + MOVE_S - HOLD_S)
+        hold = t >= move_s - hold_s
+        csel = (controller["time_s"] >= t0) & (controller["time_s"] <= t0 + move_s)
+        chold = csel & (controller["time_s"] >= t0 + move_s - hold_s)
         rows = theta[csel]
         in_bounds = bool(np.all(rows >= lower - slack) and np.all(rows <= upper + slack))
         out.append(MoveResult(
-            case, MOVES[len(out)].name, reached, float(e_pos[hold].max()), float(e_ang[hold].max()),
+            case, move.name, reached, float(e_pos[hold].max()), float(e_ang[hold].max()),
             float(controller["saturated"][csel].mean()), int(controller["saturated"][chold].sum()), in_bounds,
             float(np.max(np.abs(rows[:, inertia] / nominal))),
+            float(np.sqrt(np.mean(e_pos ** 2))), float(np.sqrt(np.mean(e_ang ** 2))), float(e_pos.max()),
+            float(e_ang.max()), timing.reach_s,
         ))
     return out
 

@@ -37,7 +37,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
@@ -56,6 +56,20 @@ DEFAULT_GCS_LINK = "udpout:127.0.0.1:14550"
 NEW_STREAM_MAX_AGE = 60 * 100_000  # a new signed stream may lag our timestamp by 60 s (10 us units)
 
 Clock = Callable[[], float]
+
+
+class DatagramSocket(Protocol):
+    """What a link needs of its socket: a UDP socket, or an in-process endpoint (tools.campaign.links)."""
+
+    def sendto(self, data: bytes, address: tuple[str, int], /) -> int: ...
+
+    def recvfrom(self, size: int, /) -> tuple[bytes, Any]: ...
+
+    def getsockname(self) -> Any: ...
+
+    def fileno(self) -> int: ...
+
+    def close(self) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -218,7 +232,9 @@ class GcsLink:
         peer_timeout_s: float = 10.0,
         max_peers: int = 8,
         max_datagrams_per_poll: int = 64,
+        sock: DatagramSocket | None = None,
     ) -> None:
+        """sock: an open datagram endpoint to use instead of a UDP socket (an in-process run's, already bound)."""
         self.spec = LinkSpec.parse(spec) if isinstance(spec, str) else spec
         self.index = index
         self.signing = signing if signing is not None else Signing()
@@ -231,6 +247,10 @@ class GcsLink:
         self.mav.signing = self.signing.state
         self._peers: dict[tuple[str, int], float] = {}
         self._dest: tuple[str, int] | None = None
+        if sock is not None:
+            self._sock: DatagramSocket = sock
+            self._dest = None if self.spec.mode == "udpin" else (self.spec.host, self.spec.port)
+            return
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self._sock.setblocking(False)

@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from protocols.ardusub import MAV_COMP_ID_AUTOPILOT1, MsgId, Severity
-from uuv_autopilot.gcs_link import Clock, GcsLink, LinkSpec, LinkStats, Signing, TlogWriter
+from uuv_autopilot.gcs_link import Clock, DatagramSocket, GcsLink, LinkSpec, LinkStats, Signing, TlogWriter
 from uuv_autopilot.mavlink_messages import (
     Inbound,
     ParamRequestList,
@@ -133,7 +133,11 @@ class GroundStation:
         tlog_path: Path | str | None = None,
         wall_clock: Clock = time.time,
         component_id: int = MAV_COMP_ID_AUTOPILOT1,
+        socks: Sequence[DatagramSocket] | None = None,
     ) -> None:
+        """socks: one open datagram endpoint per spec instead of UDP sockets (an in-process run)."""
+        if socks is not None and len(socks) != len(specs):
+            raise ValueError(f"give one socket per GCS link: {len(specs)} links, {len(socks)} sockets")
         if not 1 <= len(specs) <= MAX_GCS_LINKS:
             raise ValueError(f"give 1..{MAX_GCS_LINKS} GCS links (SR0_..SR{MAX_GCS_LINKS - 1}_ rates), got {len(specs)}")
         self.store = store
@@ -145,7 +149,8 @@ class GroundStation:
         try:
             for i, spec in enumerate(specs):
                 self.links.append(GcsLink(spec, index=i, system_id=system_id, component_id=component_id,
-                                          signing=self.signing, tlog=self.tlog))
+                                          signing=self.signing, tlog=self.tlog,
+                                          sock=None if socks is None else socks[i]))
         except Exception:
             self.close()
             raise

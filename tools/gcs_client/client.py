@@ -13,7 +13,6 @@ do not.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Sequence
 
 from protocols.ardusub import (
@@ -85,13 +84,13 @@ class GcsClient(VehicleConnection):
         self.take_statustexts()
         for confirmation in range(retries + 1):
             self._tx.command_long_send(sysid, compid, int(command), confirmation, *p)
-            deadline = time.monotonic() + timeout_s
-            while time.monotonic() < deadline:
-                for msg in self.poll(max(0.0, deadline - time.monotonic())):
+            deadline = self._now() + timeout_s
+            while self._now() < deadline:
+                for msg in self.poll(max(0.0, deadline - self._now())):
                     if msg.get_type() != "COMMAND_ACK" or msg.command != command:
                         continue
                     if msg.result == Result.IN_PROGRESS:
-                        deadline = time.monotonic() + timeout_s
+                        deadline = self._now() + timeout_s
                         continue
                     if msg.result != Result.ACCEPTED:
                         self.poll_for(reason_wait_s)
@@ -134,9 +133,9 @@ class GcsClient(VehicleConnection):
         return None
 
     def _wait_param(self, name: str, timeout_s: float) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            for msg in self.poll(max(0.0, deadline - time.monotonic())):
+        deadline = self._now() + timeout_s
+        while self._now() < deadline:
+            for msg in self.poll(max(0.0, deadline - self._now())):
                 if msg.get_type() == "PARAM_VALUE" and msg.param_id == name:
                     return True
         return False
@@ -175,17 +174,17 @@ class GcsClient(VehicleConnection):
         sysid, compid = self.target
         got: dict[int, ParamValue] = {}
         count: int | None = None
-        deadline = time.monotonic() + timeout_s
+        deadline = self._now() + timeout_s
 
         def collect(wait_s: float) -> None:
             nonlocal count
-            last = time.monotonic()
-            while time.monotonic() - last < wait_s and time.monotonic() < deadline:
+            last = self._now()
+            while self._now() - last < wait_s and self._now() < deadline:
                 for msg in self.poll(0.05):
                     if msg.get_type() == "PARAM_VALUE" and 0 <= msg.param_index < 65535:
                         count = msg.param_count
                         got[msg.param_index] = self.tracker.param_values[msg.param_id]
-                        last = time.monotonic()
+                        last = self._now()
                 if count is not None and len(got) >= count:
                     return
 

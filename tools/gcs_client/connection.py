@@ -34,7 +34,7 @@ from protocols.errors import ConfigError, LinkError
 from protocols.mavlink_signing import KEY_BYTES, signing_timestamp_now
 from tools.gcs_client.reports import NoVehicleError, StatusText, Telemetry, VehicleHeartbeat
 from tools.gcs_client.tracking import TelemetryTracker
-from uuv_autopilot.gcs_link import LinkSpec
+from uuv_autopilot.gcs_link import DatagramSocket, LinkSpec
 
 DEFAULT_CONNECT = "udpin:127.0.0.1:14550"
 GCS_SYSTEM_ID = 255
@@ -53,7 +53,10 @@ class VehicleConnection:
 
     def __init__(self, connect: str = DEFAULT_CONNECT, *, system_id: int = GCS_SYSTEM_ID,
                  component_id: int = GCS_COMPONENT_ID, heartbeat_period_s: float = 1.0,
-                 stale_after_s: float = 5.0, signing_key: bytes | None = None, signing_link_id: int = 1) -> None:
+                 stale_after_s: float = 5.0, signing_key: bytes | None = None, signing_link_id: int = 1,
+                 sock: DatagramSocket | None = None, clock: Callable[[], float] = time.monotonic) -> None:
+        """sock and clock: an open datagram endpoint and the clock of an in-process run (tools.campaign.links)
+        instead of a UDP socket and the monotonic clock; waits and timeouts are then on that clock."""
         try:
             self.spec = LinkSpec.parse(connect)
         except ConfigError as ex:
@@ -62,18 +65,12 @@ class VehicleConnection:
             raise ValueError(f"a MAVLink signing key has 32 bytes, got {len(signing_key)}")
         self.heartbeat_period_s = heartbeat_period_s
         self.stale_after_s = stale_after_s
-        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            self._sock.setblocking(False)
-            if self.spec.mode == "udpin":
-                self._sock.bind((self.spec.host, self.spec.port))
-                self._peer: tuple[str, int] | None = None
-            else:
-                self._sock.bind(("127.0.0.1", 0))
-                self._peer = (self.spec.host, self.spec.port)
-        except OSError as ex:
-            self._sock.close()
-            raise LinkError(f"cannot open {self.spec}: {ex} (is another ground station using that port?)") from ex
+        self._now = clock
+        self._peer: tuple[str, int] | None = None if self.spec.mode == "udpin" else (self.spec.host, self.spec.port)
+        if sock is not None:
+            self._sock: DatagramSocket = sock
+        else:
+            self._sock = self._open_udp()
         self._tx = mavlink.MAVLink(self, system_id, component_id)
         self._rx = mavlink.MAVLink(None, system_id, component_id)
         self._rx.robust_parsing = True
@@ -87,11 +84,26 @@ class VehicleConnection:
             self._tx.signing.sign_outgoing = True
         self._target: tuple[int, int] | None = None
         self.tracker = TelemetryTracker()
-        self._opened_at_s = time.monotonic()
+        self._opened_at_s = self._now()
         self._last_hb_wall = -math.inf
         self._last_hb_vehicle: float | None = None
 
     # -- transport ---------------------------------------------------------------------------------------
+
+    def _open_udp(self) -> socket.socket:
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            sock.setblocking(False)
+            sock.bind((self.spec.host, self.spec.port) if self.spec.mode == "udpin" else ("127.0.0.1", 0))
+        except OSError as ex:
+            sock.close()
+            raise LinkError(f"cannot open {self.spec}: {ex} (is another ground station using that port?)") from ex
+        return sock
+
+    def _readable(self, timeout_s: float) -> bool:
+        """Wait up to timeout_s for a datagram; True when one is pending."""
+        ready, _, _ = select.select([self._sock], [], [], timeout_s)
+        return bool(ready)
 
     @property
     def local_address(self) -> tuple[str, int]:
@@ -129,11 +141,10 @@ class VehicleConnection:
     def poll(self, timeout_s: float = 0.0) -> list:
         """Receive for up to timeout_s (returning as soon as something arrived); the vehicle's messages."""
         out: list = []
-        deadline = time.monotonic() + timeout_s
+        deadline = self._now() + timeout_s
         while True:
-            remaining = deadline - time.monotonic()
-            ready, _, _ = select.select([self._sock], [], [], max(0.0, remaining))
-            if ready:
+            remaining = deadline - self._now()
+            if self._readable(max(0.0, remaining)):
                 self._drain(out)
             self._maybe_heartbeat()
             if out or remaining <= 0.0:
@@ -141,9 +152,9 @@ class VehicleConnection:
 
     def poll_for(self, duration_s: float) -> None:
         """Keep receiving for duration_s (wall)."""
-        end = time.monotonic() + duration_s
-        while time.monotonic() < end:
-            self.poll(end - time.monotonic())
+        end = self._now() + duration_s
+        while self._now() < end:
+            self.poll(end - self._now())
 
     def _drain(self, out: list) -> None:
         while True:
@@ -175,13 +186,13 @@ class VehicleConnection:
             return False
         if self.spec.mode == "udpin" and src == self._target:
             self._peer = addr
-        self.tracker.update(msg, time.monotonic(), self._target)
+        self.tracker.update(msg, self._now(), self._target)
         return True
 
     def _maybe_heartbeat(self) -> None:
         if self._peer is None:
             return
-        now = time.monotonic()
+        now = self._now()
         vt = self.tracker.vehicle_time_s
         vehicle_due = (vt is not None and self._last_hb_vehicle is not None
                        and vt - self._last_hb_vehicle >= self.heartbeat_period_s)
@@ -211,10 +222,10 @@ class VehicleConnection:
 
     def wait_heartbeat(self, timeout_s: float = 5.0) -> VehicleHeartbeat:
         """The vehicle's next heartbeat; NoVehicleError with the fix when none arrives within timeout_s."""
-        deadline = time.monotonic() + timeout_s
+        deadline = self._now() + timeout_s
         seen = self.tracker.heartbeat
-        while time.monotonic() < deadline:
-            for msg in self.poll(min(0.1, max(0.0, deadline - time.monotonic()))):
+        while self._now() < deadline:
+            for msg in self.poll(min(0.1, max(0.0, deadline - self._now()))):
                 heartbeat = self.tracker.heartbeat
                 if msg.get_type() == "HEARTBEAT" and heartbeat is not None and heartbeat is not seen:
                     return heartbeat
@@ -224,12 +235,12 @@ class VehicleConnection:
 
     def wait_telemetry(self, timeout_s: float = 5.0, *, attitude: bool = True, position: bool = True) -> Telemetry:
         """The snapshot once position and/or attitude have been heard (NoVehicleError after timeout_s, wall)."""
-        deadline = time.monotonic() + timeout_s
+        deadline = self._now() + timeout_s
         while True:
             t = self.tracker
             if (not position or t.position is not None) and (not attitude or t.q is not None):
                 return self.telemetry()
-            if time.monotonic() >= deadline:
+            if self._now() >= deadline:
                 missing = [n for n, want, got in (("LOCAL_POSITION_NED", position, t.position),
                                                   ("ATTITUDE", attitude, t.q)) if want and got is None]
                 raise NoVehicleError(f"no {' or '.join(missing)} from the vehicle within {timeout_s:g} s")
@@ -247,18 +258,18 @@ class VehicleConnection:
     def check_fresh(self) -> None:
         """NoVehicleError when nothing timed came from the vehicle for stale_after_s (wall; since opening at first)."""
         last = self.tracker.timed_at_s if self.tracker.timed_at_s is not None else self._opened_at_s
-        quiet = time.monotonic() - last
+        quiet = self._now() - last
         if quiet > self.stale_after_s:
             raise NoVehicleError(f"the vehicle's telemetry stopped: nothing timed from it for {quiet:.1f} s")
 
     def wait_state(self, predicate: Callable[[VehicleHeartbeat], bool],
                    timeout_s: float = 3.0) -> VehicleHeartbeat | None:
         """The first heartbeat (within timeout_s, wall) for which predicate holds, None if none does."""
-        deadline = time.monotonic() + timeout_s
+        deadline = self._now() + timeout_s
         while True:
             hb = self.tracker.heartbeat
             if hb is not None and predicate(hb):
                 return hb
-            if time.monotonic() >= deadline:
+            if self._now() >= deadline:
                 return None
-            self.poll(min(0.1, max(0.0, deadline - time.monotonic())))
+            self.poll(min(0.1, max(0.0, deadline - self._now())))
