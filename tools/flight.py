@@ -27,6 +27,18 @@ def attitude_errors_deg(q_target: Sequence[float], qs: np.ndarray) -> np.ndarray
     return np.array([math.degrees(error_angle(error_quaternion(tuple(q_target), tuple(q)))) for q in qs])
 
 
+def arm_guided(gcs: GcsClient) -> None:
+    """GUIDED, then armed, seen in the vehicle's heartbeat; StackError saying which step failed."""
+    ack = gcs.set_mode("GUIDED")
+    if not ack.accepted:
+        raise StackError(f"GUIDED refused: {ack}")
+    ack = gcs.arm()
+    if not ack.accepted:
+        raise StackError(f"arm refused: {ack.reason}")
+    if gcs.wait_state(lambda hb: hb.armed and hb.mode_name == "GUIDED", 5.0) is None:
+        raise StackError("the vehicle did not report armed in GUIDED within 5 s")
+
+
 class Flight:
     """A started stack and a ground station (tools.gcs_client.GcsClient) on a GCS link of its own."""
 
@@ -104,14 +116,7 @@ class Flight:
     # -- commands
 
     def arm_guided(self) -> None:
-        ack = self.gcs.set_mode("GUIDED")
-        if not ack.accepted:
-            raise StackError(f"GUIDED refused: {ack}")
-        ack = self.gcs.arm()
-        if not ack.accepted:
-            raise StackError(f"arm refused: {ack.reason}")
-        if self.gcs.wait_state(lambda hb: hb.armed and hb.mode_name == "GUIDED", 5.0) is None:
-            raise StackError("the vehicle did not report armed in GUIDED within 5 s")
+        arm_guided(self.gcs)
 
     def send_position(self, position_ned_m: Sequence[float], yaw_rad: float = 0.0, repeats: int = 3) -> float:
         """Send a position target a few times (UDP); the simulation time just before the first."""

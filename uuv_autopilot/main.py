@@ -135,6 +135,25 @@ class _Resources:
         self._closers.clear()
 
 
+def can_link(bus, vehicle, params: ParamStore, *, node_id: int = AUTOPILOT_NODE_ID, recorder=None) -> CanLink:
+    """The autopilot's CAN link to the vehicle's ESCs on bus (an ESC is lost after UUV_ESC_TIMEOUT)."""
+    status_timeout = min(float(params.get("UUV_ESC_TIMEOUT")), NODE_OFFLINE_TIMEOUT_S)
+    esc_count = max(t.esc_index for t in vehicle.thrusters) + 1
+    return CanLink(bus, outputs=tuple((t.esc_index, t.curve) for t in vehicle.thrusters), esc_count=esc_count,
+                   node_id=node_id, status_timeout_s=status_timeout, recorder=recorder)
+
+
+def controller_log(path, vehicle, clock: str, rate_hz: float) -> ControllerLogWriter:
+    """The controller log of --log: every parameter of every group (UUV_ADAPT_GROUPS may change mid-run)."""
+    return ControllerLogWriter(
+        path,
+        n_thrusters=len(vehicle.thrusters),
+        theta_names=tuple(n for g in ALL_GROUPS for n in g.parameter_names),
+        extra=("mode", "armed"),
+        metadata={"vehicle": vehicle.name, "clock": clock, "rate_hz": f"{rate_hz:g}", "source": "uuv-autopilot"},
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     vehicle = load_vehicle(args.vehicle)
     context = VehicleContext.of(vehicle)
@@ -166,10 +185,7 @@ def run(args: argparse.Namespace) -> int:
         res.add(sim.close)
         bus = open_bus_from_args(args)
         res.add(bus.close)
-        status_timeout = min(float(params.get("UUV_ESC_TIMEOUT")), NODE_OFFLINE_TIMEOUT_S)
-        esc_count = max(t.esc_index for t in vehicle.thrusters) + 1
-        can = CanLink(bus.bus, outputs=tuple((t.esc_index, t.curve) for t in vehicle.thrusters), esc_count=esc_count,
-                      node_id=args.node_id, status_timeout_s=status_timeout, recorder=bus.recorder)
+        can = can_link(bus.bus, vehicle, params, node_id=args.node_id, recorder=bus.recorder)
         if args.clock == "lockstep":
             clock = LockstepClock(now=time.monotonic)
         else:
@@ -180,15 +196,7 @@ def run(args: argparse.Namespace) -> int:
             origin=GlobalOrigin(args.home.lat_deg, args.home.lon_deg, args.home.alt_m),
         )
         if args.log:
-            writer = ControllerLogWriter(
-                args.log,
-                n_thrusters=len(vehicle.thrusters),
-                # every parameter of every group: UUV_ADAPT_GROUPS may change mid-run
-                theta_names=tuple(n for g in ALL_GROUPS for n in g.parameter_names),
-                extra=("mode", "armed"),
-                metadata={"vehicle": vehicle.name, "clock": args.clock, "rate_hz": f"{rate:g}", "source": "uuv-autopilot"},
-            )
-            autopilot.controller_log = writer
+            autopilot.controller_log = controller_log(args.log, vehicle, args.clock, rate)
 
         def stop(signum, frame):
             autopilot.stop_requested = True

@@ -13,7 +13,8 @@ do not.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+import time
+from collections.abc import Callable, Sequence
 
 from protocols.ardusub import (
     FORCE_ARM_MAGIC,
@@ -37,6 +38,7 @@ from tools.gcs_client.reports import (
     command_name,
     parse_mode,
 )
+from uuv_autopilot.gcs_link import DatagramSocket
 from uuv_autopilot.gnc.attitude import normalize
 from uuv_autopilot.params import to_float32
 
@@ -53,12 +55,13 @@ class GcsClient(VehicleConnection):
     def __init__(self, connect: str = DEFAULT_CONNECT, *, system_id: int = GCS_SYSTEM_ID,
                  component_id: int = GCS_COMPONENT_ID, heartbeat_period_s: float = 1.0,
                  stale_after_s: float = 5.0, reply_timeout_s: float = 1.0, retries: int = 3,
-                 signing_key: bytes | None = None, signing_link_id: int = 1) -> None:
+                 signing_key: bytes | None = None, signing_link_id: int = 1, sock: DatagramSocket | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         if reply_timeout_s <= 0.0 or retries < 0:
             raise ValueError(f"reply timeout must be > 0 s and retries >= 0, got {reply_timeout_s}, {retries}")
         super().__init__(connect, system_id=system_id, component_id=component_id,
                          heartbeat_period_s=heartbeat_period_s, stale_after_s=stale_after_s,
-                         signing_key=signing_key, signing_link_id=signing_link_id)
+                         signing_key=signing_key, signing_link_id=signing_link_id, sock=sock, clock=clock)
         self.reply_timeout_s = reply_timeout_s
         self.retries = retries
 
