@@ -157,7 +157,7 @@ def _target_poses(start_q: Quat, moves: Sequence[Move] = MOVES) -> list[tuple[Ve
     return poses
 
 
-def _bounds(vehicle: str) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
+def theta_bounds(vehicle: str) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
     """theta^'s names and projection box with the autopilot's defaults for the vehicle."""
     ctx = VehicleContext.of(load_vehicle(vehicle))
     law = build_controller(ParamStore(param_defs_for(ctx)).snapshot(), ctx, 0.01).adaptive_law
@@ -205,7 +205,7 @@ def fly_moves(flight, moves: Sequence[Move] = MOVES, timing: Timing = Timing(), 
 def evaluate(case: str, vehicle: str, truth, controller, starts: Sequence[float], moves: Sequence[Move] = MOVES,
              timing: Timing = Timing()) -> list[MoveResult]:
     """The results of the moves started at starts (simulation time), from the truth and controller logs."""
-    names, lower, upper = _bounds(vehicle)
+    names, lower, upper = theta_bounds(vehicle)
     theta = np.column_stack([controller[f"theta_{n}"] for n in names])
     inertia = [i for i, n in enumerate(names) if n.startswith("m_") and not n.startswith("m_dist_")]
     nominal = theta[0, inertia]

@@ -1,0 +1,129 @@
+"""A campaign's results: the records as they come (JSON lines), the table (CSV), the printed summary.
+
+``results.jsonl`` gets one line per finished run, written and flushed as it
+arrives, so a stopped campaign keeps every run it finished and ``--resume``
+knows which are left. ``results.csv`` is the table, one row per run in index
+order: its index, seed, status, pass, wall and simulation time, its drawn
+dispersions, its metrics (tools.campaign.runs), the failsafes and the error.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from tools.campaign.runs import RunRecord
+
+PERCENTILES = (5, 50, 95)
+
+
+class ResultsFile:
+    """results.jsonl of a campaign folder: read back what is there, append what arrives."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def read(self) -> list[RunRecord]:
+        if not self.path.exists():
+            return []
+        records = []
+        for line in self.path.read_text(encoding="utf-8").splitlines():
+            if line.strip():
+                d = json.loads(line)
+                d["draws"] = tuple(tuple(x) for x in d["draws"])
+                d["metrics"] = tuple(tuple(x) for x in d["metrics"])
+                d["phases"] = tuple(d["phases"])
+                records.append(RunRecord(**d))
+        return records
+
+    def append(self, record: RunRecord) -> None:
+        with self.path.open("a", encoding="utf-8") as f:
+            f.write(json.dumps(asdict(record)) + "\n")
+            f.flush()
+
+
+def latest(records: Sequence[RunRecord]) -> list[RunRecord]:
+    """One record per index (the last written), in index order."""
+    by_index = {r.index: r for r in records}
+    return [by_index[k] for k in sorted(by_index)]
+
+
+def write_csv(path: Path, records: Sequence[RunRecord]) -> None:
+    rows = [r.row() for r in records]
+    names: list[str] = []
+    for row in rows:
+        names += [k for k in row if k not in names]
+    with path.open("w", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, fieldnames=names)
+        w.writeheader()
+        for row in rows:
+            w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in row.items()})
+
+
+def summary(spec_path: str, records: Sequence[RunRecord], total: int, worst: int = 5) -> str:
+    """Pass rate, percentiles of every metric over the flown runs, the failures and worst runs with replays."""
+    flown = [r for r in records if r.status == "ok"]
+    passed = sum(r.passed for r in flown)
+    lines = [f"campaign {spec_path}: {len(records)} of {total} runs finished, {len(flown)} flown, "
+             f"{passed} passed ({100.0 * passed / max(len(records), 1):.1f} %), "
+             f"{sum(r.status == 'error' for r in records)} raised, {sum(r.status == 'lost' for r in records)} lost"]
+    if flown:
+        phases = flown[0].phases
+        if phases:
+            lines.append("  phases: " + ", ".join(f"p{i} = {p}" for i, p in enumerate(phases, start=1)))
+        names = [k for k, _ in flown[0].metrics if not k.endswith(".passed")] + ["wall_s", "sim_s"]
+        width = max(len(n) for n in names)
+        head = " ".join(f"{'p' + str(p):>10}" for p in PERCENTILES)
+        lines.append(f"  {'metric':<{width}} {head} {'max':>10}")
+        for name in names:
+            x = np.array([_value(r, name) for r in flown], dtype=float)
+            x = x[np.isfinite(x)]
+            if not len(x):
+                lines.append(f"  {name:<{width}} {'(none finite)':>10}")
+                continue
+            cells = " ".join(f"{v:10.4g}" for v in np.percentile(x, PERCENTILES))
+            never = len(flown) - len(x)
+            lines.append(f"  {name:<{width}} {cells} {x.max():10.4g}" + (f"  ({never} never)" if never else ""))
+        hit: dict[str, int] = {}
+        for r in flown:
+            for f in filter(None, r.failsafes.split("|")):
+                hit[f] = hit.get(f, 0) + 1
+        if hit:
+            lines.append("  failsafes hit: " + ", ".join(f"{k} in {v} runs" for k, v in sorted(hit.items())))
+    failed = [r for r in records if not r.passed]
+    if failed:
+        lines.append(f"  failed runs ({len(failed)}), each replayed alone with its logs by the command shown:")
+        for r in failed[:50]:
+            why = r.error.strip().splitlines()[-1] if r.error.strip() else _failed_phases(r)
+            lines.append(f"    run {r.index} ({r.status}): {why}  ->  uuv-campaign {spec_path} --replay {r.index}")
+        if len(failed) > 50:
+            lines.append(f"    ... and {len(failed) - 50} more (results.csv)")
+    key = "p1.rms_position_m"
+    ranked = sorted((r for r in flown if math.isfinite(_worst_rms(r))), key=_worst_rms, reverse=True)[:worst]
+    if ranked and any(k == key for k, _ in ranked[0].metrics):
+        lines.append("  worst runs by RMS position error of a phase: " + ", ".join(
+            f"run {r.index} ({_worst_rms(r):.3g} m)" for r in ranked))
+    return "\n".join(lines)
+
+
+def _value(r: RunRecord, name: str) -> float:
+    if name in ("wall_s", "sim_s"):
+        return getattr(r, name)
+    return dict(r.metrics).get(name, math.nan)
+
+
+def _worst_rms(r: RunRecord) -> float:
+    values = [v for k, v in r.metrics if k.startswith("p") and k.endswith(".rms_position_m")]
+    return max(values) if values else math.nan
+
+
+def _failed_phases(r: RunRecord) -> str:
+    m = dict(r.metrics)
+    bad = [r.phases[i] for i in range(len(r.phases)) if m.get(f"p{i + 1}.passed", 1.0) == 0.0]
+    return ("failed: " + ", ".join(bad)) if bad else "outside the scenario's limits"
