@@ -142,7 +142,8 @@ class InProcessStack:
             clock=LockstepClock(now=self.now), rate_hz=setup.rate_hz, wall=self.now, unix=self.unix,
             origin=GlobalOrigin(setup.home.lat_deg, setup.home.lon_deg, setup.home.alt_m),
         )
-        self.autopilot.controller_log = controller_log(self.controller_log_path, vehicle, "lockstep", setup.rate_hz)
+        self.controller_log = controller_log(self.controller_log_path, vehicle, "lockstep", setup.rate_hz)
+        self.autopilot.controller_log = self.controller_log
         self._closers.append(self.autopilot.shutdown)
         self.plant.start()
         self.plant.send_odometry()
@@ -182,8 +183,7 @@ class InProcessStack:
 
     def flush(self) -> None:
         self.truth.flush()
-        if self.autopilot.controller_log is not None:
-            self.autopilot.controller_log.flush()
+        self.controller_log.flush()
 
     def close(self) -> None:
         """Shut down in reverse order of building (each once)."""

@@ -41,6 +41,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import tomllib
@@ -81,7 +82,7 @@ class Field:
         return " and ".join(p for p in (lo, hi) if p) or "any number"
 
 
-_E = dict(low=-1.0, low_open=True, what="relative error (factor 1 + e > 0)")
+_E: dict[str, Any] = dict(low=-1.0, low_open=True, what="relative error (factor 1 + e > 0)")
 FIELDS: dict[str, dict[str, Field]] = {
     "model_error": {
         "inertia": Field(6, **_E), "damping_linear": Field(6, **_E), "damping_quadratic": Field(6, **_E),
@@ -281,7 +282,7 @@ def _vehicle(name: str, fail):
 def _scenario_settings(table: Mapping, scenario: str, fail) -> ScenarioSettings:
     if scenario == "robustness":
         _only(table, ("moves", "move_s", "reach_s", "hold_s", "settle_s"), "scenario", fail)
-        moves = robustness.MOVES
+        moves: tuple[robustness.Move, ...] = robustness.MOVES
         if "moves" in table:
             names = {m.name: m for m in robustness.MOVES}
             chosen = table["moves"]
