@@ -170,7 +170,9 @@ def sys_status_bits(status: StatusSnapshot) -> tuple[int, int, int]:
         enabled |= Sensor.MOTOR_OUTPUTS
     if status.pilot_input_expected:
         enabled |= Sensor.RC_RECEIVER
-    health = SENSORS_PRESENT
+    # GEOFENCE healthy though absent, as GCS_MAVLINK reports a fence that has not failed: without the bit
+    # MAVProxy's fence module says "fence breach" at connect
+    health = SENSORS_PRESENT | Sensor.GEOFENCE
     if not status.state_healthy:
         health &= ~(int(_STATE_SENSORS) | MODE_CONTROL_SENSORS[Mode.GUIDED])
     if not status.escs_healthy:

@@ -68,7 +68,7 @@ def test_heartbeat_carries_sub_identity_mode_and_state():
 
 def test_sys_status_shows_health_and_mode_controls():
     present, enabled, health = sys_status_bits(STATUS)
-    assert enabled & Sensor.XY_POSITION_CONTROL and enabled & Sensor.MOTOR_OUTPUTS and health == present
+    assert enabled & Sensor.XY_POSITION_CONTROL and enabled & Sensor.MOTOR_OUTPUTS and health & present == present
     _, en_manual, _ = sys_status_bits(StatusSnapshot(False, Mode.MANUAL, False, True, True))
     assert not en_manual & (Sensor.ATTITUDE_STABILIZATION | Sensor.MOTOR_OUTPUTS)
     stale = StatusSnapshot(True, Mode.GUIDED, True, state_healthy=False, escs_healthy=False,
@@ -79,6 +79,14 @@ def test_sys_status_shows_health_and_mode_controls():
     assert en & Sensor.RC_RECEIVER
     m = wire(encode_sys_status(TX, STATUS))
     assert (m.load, m.voltage_battery, m.current_battery, m.battery_remaining) == (250, 65535, -1, -1)
+
+
+def test_no_fence_is_reported_as_a_healthy_absent_fence_as_ardupilot_does():
+    # GCS_MAVLINK sets the GEOFENCE health bit unless the fence failed; a ground station that sees the bit
+    # clear (MAVProxy's fence module) announces "fence breach"
+    for status in (STATUS, StatusSnapshot(False, Mode.MANUAL, True, False, False)):
+        present, enabled, health = sys_status_bits(status)
+        assert health & Sensor.GEOFENCE and not (present | enabled) & Sensor.GEOFENCE
 
 
 def test_attitude_matches_scipy_euler_and_quaternion():
