@@ -46,8 +46,9 @@ timeouts); the vehicle answers every request as it comes, repeats included.
 Which request: an upload starts with MISSION_REQUEST_INT (the MAVLink rule);
 each retry switches between it and the legacy MISSION_REQUEST until the peer
 answers one, which is then used for the rest of the upload. ArduPilot sends
-only MISSION_REQUEST (MissionItemProtocol::queued_request_send), and MAVProxy's
-wp module answers only that, so a MAVProxy upload costs one item timeout.
+only MISSION_REQUEST (MissionItemProtocol::queued_request_send); MAVProxy's wp
+module (1.8) and MAVSDK answer MISSION_REQUEST_INT, and a client that answers
+only the legacy request costs one item timeout.
 A repeat of the item just stored is dropped without a new request: a peer
 that answers both kinds, or resends on its own timeout, would otherwise be
 asked again for each copy and send more.
@@ -89,7 +90,9 @@ class TransferState(enum.Enum):
 class ProtocolSettings:
     item_timeout_s: float = 0.25
     max_retries: int = 5
-    max_items: int = 700  # ArduPilot's limit depends on the board's storage; 700 is a typical board's
+    # ArduPilot SITL's (and a 32 KB board's) limit: AP_Mission::num_commands_max, (19684 - 4) / 15 bytes of
+    # the StorageMission areas; a 16 KB board holds 655
+    max_items: int = 1312
 
     def __post_init__(self) -> None:
         if not self.item_timeout_s > 0.0 or self.max_retries < 0 or self.max_items < 1:

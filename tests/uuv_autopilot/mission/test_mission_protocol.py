@@ -161,6 +161,14 @@ def test_a_count_beyond_the_storage_is_no_space_with_the_limit():
     assert only(out).result == MissionResult.NO_SPACE and "Only 10 items are supported" in out.texts[0][1]
 
 
+def test_the_storage_holds_as_many_items_as_ardupilot_sitl():
+    # AP_Mission::num_commands_max on a 32 KB storage (SITL): (19684 - 4) / 15; uploads of 1000 items fit
+    p = MissionProtocol()
+    assert isinstance(only(p.handle(count(1312), 0.0, CTX)), RequestOut)
+    out = MissionProtocol().handle(count(1313), 0.0, CTX)
+    assert only(out).result == MissionResult.NO_SPACE and "Only 1312 items are supported" in out.texts[0][1]
+
+
 def test_an_empty_upload_clears_the_mission():
     p = stored()
     out = p.handle(count(0), 0.0, CTX)
