@@ -26,6 +26,9 @@ pause of this shared machine does not move it. Sections (``--only NAME``):
 - loop: one whole autopilot loop iteration (tools.autopilot_bench), and the
   work per control tick the autopilot reports itself (LOOP_US) in a running
   stack at 100 Hz and 400 Hz.
+- mission: mission upload time for 100 and 1000 items against the running
+  stack in real time, by a pymavlink script and by MAVProxy's ``wp load``
+  (tools.mission_bench).
 """
 
 from __future__ import annotations
@@ -518,6 +521,12 @@ def autopilot_figures() -> list[Figure]:
     return out
 
 
+def mission_figures() -> list[Figure]:
+    from tools.mission_bench import mission_figures as figures
+
+    return figures(quick=QUICK)
+
+
 SECTIONS: dict[str, Callable[[], list[Figure]]] = {
     "gnc": gnc_figures,
     "plant": plant_figures,
@@ -526,6 +535,7 @@ SECTIONS: dict[str, Callable[[], list[Figure]]] = {
     "realtime": realtime_figures,
     "latency": latency_figures,
     "loop": autopilot_figures,
+    "mission": mission_figures,
 }
 
 
