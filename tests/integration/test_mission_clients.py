@@ -237,7 +237,8 @@ def test_a_pymavlink_script_uploads_a_wpl_file_and_saves_it_back_as_ardupilot_gi
         try:
             mark = cs.observer.mark()
             up = pymavlink_upload(conn, loader, (conn.target_system, conn.target_component))
-            assert (up.result, up.requests) == (MissionResult.ACCEPTED, 6), up
+            # 6 requests, more if the vehicle re-requested (250 ms without an answer on a loaded machine)
+            assert up.result == MissionResult.ACCEPTED and up.requests >= 6, up
             cs.observer.text("Flight plan received", mark)
             assert_stored_is_the_file(cs.stored(), path)
             current = cs.observer.wait("MISSION_CURRENT", lambda m: m.total == 5, since=mark)
