@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import os
 import re
 import signal
 import struct
@@ -40,21 +39,19 @@ import time
 from pathlib import Path
 
 import pytest
+from pymavlink import mavutil, mavwp
 
-os.environ.setdefault("MAVLINK20", "1")
-from pymavlink import mavutil, mavwp  # noqa: E402
-
-from protocols.home import DEFAULT_HOME  # noqa: E402
-from protocols.mission import MissionResult, MissionState  # noqa: E402
-from tools.mission_clients import (  # noqa: E402
+from protocols.home import DEFAULT_HOME
+from protocols.mission import MissionResult, MissionState
+from tools.mission_clients import (
     MavproxyConsole,
     drain,
     has_location,
     pymavlink_download,
     pymavlink_upload,
 )
-from tools.stack import BusChoice, Stack, StackConfig, free_udp_port, last_truth_time_s  # noqa: E402
-from uuv_autopilot.mission.store import MissionStore  # noqa: E402
+from tools.stack import BusChoice, Stack, StackConfig, free_udp_port, last_truth_time_s
+from uuv_autopilot.mission.store import MissionStore
 
 pytestmark = pytest.mark.slow
 
