@@ -169,7 +169,8 @@ NOTHING = MissionOutcome()
 def current_message(mission: Mission, seq: int, state: MissionState, in_auto: bool) -> CurrentOut:
     """MISSION_CURRENT for the stored mission (streamed, and sent whenever seq, state or the mission changes)."""
     if not mission.present:
-        state = MissionState.NO_MISSION
+        # ArduPilot names no item then (MAVProxy would print "waypoint 1" after `wp clear`)
+        seq, state = 0, MissionState.NO_MISSION
     return CurrentOut(seq, max(0, mission.count - 1), state, in_auto, mission.opaque_id)
 
 

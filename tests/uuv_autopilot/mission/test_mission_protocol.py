@@ -387,6 +387,8 @@ def test_mission_current_counts_the_items_after_home_and_says_when_there_is_no_m
     assert current_message(Mission(PLAN), 2, MissionState.ACTIVE, True) == CurrentOut(
         2, 4, MissionState.ACTIVE, True, Mission(PLAN).opaque_id)
     assert current_message(Mission(), 0, MissionState.NOT_STARTED, False).state is MissionState.NO_MISSION
+    empty = current_message(Mission(), 1, MissionState.NOT_STARTED, False)
+    assert (empty.seq, empty.total, empty.state) == (0, 0, MissionState.NO_MISSION)
 
 
 def test_opaque_id_changes_with_the_mission():
