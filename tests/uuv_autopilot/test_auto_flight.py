@@ -14,10 +14,9 @@ acceptance radius, so a leg may start up to r = 0.5 m off its own line, an
 offset the carrot then pulls out; and (ii) the tracking law's error about its
 reference, which on a straight leg comes from the thrusters' 0.1 s rotor lag
 against the carrot's acceleration steps (WPNAV_ACCEL): 0.1 m allows four times
-what was measured on the first leg (0.025 m). Along the track the vehicle
-lags the carrot by up to 2 m at 1 m/s: the reference model's speed limit is
-WPNAV_SPEED itself, the carrot's speed, and its creep rule (gnc/reference_position)
-approaches that limit slowly; the lag closes at each stop, before a hold starts.
+what was measured on the first leg (0.025 m). Along the track the reference
+is the carrot itself (AUTO hands it over as a planned trajectory), so the
+vehicle is within the tracking error of it, not behind it.
 """
 
 import dataclasses
@@ -115,3 +114,29 @@ def test_the_vehicle_yaws_along_the_path_on_the_loiter_leg_and_ends_at_the_surfa
     leg = [i for i, s in enumerate(flying) if s == 5]
     assert abs(math.remainder(track.heading_rad[leg[-1]] - math.pi, 2 * math.pi)) < math.radians(3.0)
     assert track.position_m[-1][2] < 2.0  # within the acceptance radius of the surface target
+
+
+def test_a_waypoints_hold_is_spent_at_the_waypoint_with_ardusubs_acceptance_radius():
+    """WPNAV_RADIUS 200 cm (ArduSub's default) starts the hold up to 2 m out: it is spent at the point only if the
+    vehicle keeps up with the carrot. Filtered a second time by the reference model, whose speed limit is the
+    carrot's own speed, the vehicle fell 1.1 m behind on the leg and left its 3 s hold 0.5 m short of the point."""
+    flight = Flight({}, start_ned_m=START)
+    settings = auto_settings(flight.params)
+    assert settings.wp_radius_m == 2.0
+    mission = Mission(MISSION.items[:1] + (at(1, C.NAV_WAYPOINT, 10.0, 0.0, 5.0, param1=3.0),
+                                           at(2, C.NAV_WAYPOINT, 10.0, 3.0, 5.0, param1=1.0)))
+    mode = create_mode(Mode.AUTO, flight.mode_settings, MissionPlan(mission, ORIGIN, flight.limits, settings=settings))
+    mode.enter(flight.pose())
+    track, reached_at = Track(), {}
+
+    def done():
+        for e in mode.take_events():
+            if isinstance(e, ItemReached):
+                reached_at[e.seq] = len(track.time_s) - 1
+        return mode.state is MissionState.COMPLETE
+
+    flight.fly(mode, 60.0, track, until=done)
+    assert sorted(reached_at) == [1, 2]
+    leg = range(reached_at[1])
+    assert max(math.dist(track.position_m[k], track.target_m[k]) for k in leg) < 0.05  # measured 0.01
+    assert math.dist(track.position_m[reached_at[1]], (10.0, 0.0, 5.0)) < 0.05  # measured 0.001

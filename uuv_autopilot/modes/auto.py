@@ -3,10 +3,18 @@
 The mode moves a target point (the carrot, :mod:`uuv_autopilot.mission.legs`)
 along each leg at WPNAV_SPEED (horizontal) and WPNAV_SPEED_UP / _DN
 (vertical) with WPNAV_ACCEL / _ACCEL_Z, and hands it to the controller as
-GUIDED hands a moving target: position with velocity and acceleration fed
-forward, heading with its rate. What each command does and when it is done is
-:mod:`uuv_autopilot.mission.tasks`; the order of the commands (DO_JUMP
-included) is :mod:`uuv_autopilot.mission.sequence`. As AP_Mission runs them:
+GUIDED hands a planned trajectory: the carrot's position, velocity and
+acceleration are consistent and within the WPNAV limits, so the position
+reference takes it as given (``follow_position``, as AC_WPNav's target is the
+position controller's) instead of filtering it again: a second filter whose
+speed limit is the carrot's own speed could never close the lag it built up
+while the carrot accelerated (1.1 m at 0.54 m/s), so a waypoint's hold would
+be spent still approaching it. A carrot the reference is far from (a jump)
+is filtered until caught up (gnc.reference_position). The heading target,
+which turns at a corner at once, is filtered as GUIDED's. What each command
+does and when it is done is :mod:`uuv_autopilot.mission.tasks`; the order of
+the commands (DO_JUMP included) is :mod:`uuv_autopilot.mission.sequence`. As
+AP_Mission runs them:
 
 - a navigation slot and a do slot. When a navigation command is done, the
   search for the next one starts the first do or condition command met on the
@@ -218,7 +226,7 @@ class AutoMode(FlightMode):
         self._steer_yaw(carrot.heading_rad, carrot.heading_rate_rads, dt)
         q_t = from_euler(0.0, 0.0, self._yaw_t)
         target = TargetPose(carrot.position_m, q_t, carrot.velocity_ms, carrot.accel_mss,
-                            ned_yaw_rate_in_target_frame(q_t, self._yaw_rate))
+                            ned_yaw_rate_in_target_frame(q_t, self._yaw_rate), follow_position=True)  # docstring
         command = ModeCommand(target.setpoint())
         self._leg.advance(dt)
         if self._state is MissionState.ACTIVE:
