@@ -2,9 +2,11 @@
 
 One command per run, over :mod:`tools.gcs_client` (its connection module says
 how the link, signing and the vehicle's clock work): arm, disarm, mode, goto,
-attitude, param, watch, run (a scenario of :mod:`tools.scenarios`). This
-module is the command line only: arguments, what each command prints, exit
-codes.
+attitude, param, watch, mission (upload, download, clear, current, start: the
+protocol is :mod:`tools.gcs_client.mission`, the files :mod:`tools.mission_files`),
+run (a scenario of :mod:`tools.scenarios`, or the mission scenario of
+:mod:`tools.mission_run`). This module is the command line only: arguments,
+what each command prints, exit codes.
 
 Exit codes: 0 success; 1 refused, failed or not reached (the vehicle's
 STATUSTEXT reason is printed); 2 usage; 3 no vehicle (no heartbeat within
@@ -238,8 +240,94 @@ def _cmd_watch(gcs: GcsClient, args) -> int:
     return EXIT_OK
 
 
+def _mission_summary(count: int) -> str:
+    return f"{count} items (home + {count - 1})" if count else "no items"
+
+
+def _print_mission(mission) -> None:
+    from tools.gcs_client.mission import item_line
+
+    for item in mission.items:
+        print(f"  {item_line(item)}{'  (home)' if item.seq == 0 else ''}")
+
+
+def _transfer_line(transfer) -> str:
+    again = f", {transfer.repeats} again" if transfer.repeats else ""
+    return f"in {transfer.elapsed_s:.2f} s ({transfer.answered} answered{again})"
+
+
+def _follow_line(event) -> str:
+    from tools.gcs_client import mission as gm
+
+    if isinstance(event, gm.ItemReached):
+        where = f"NED {_fmt_vec(event.position_ned_m)} m" if event.position_ned_m is not None else "no position yet"
+        heading = f", heading {event.heading_deg:.1f} deg" if event.heading_deg is not None else ""
+        t = f"t {event.vehicle_time_s:.1f} s: " if event.vehicle_time_s is not None else ""
+        return f"  MISSION_ITEM_REACHED {event.seq}: {t}{where}{heading}"
+    if isinstance(event, gm.CurrentChanged):
+        return f"  MISSION_CURRENT {event.seq} ({gm.MissionState(event.state).name.lower()})"
+    return f"  STATUSTEXT {event.severity_name}: {event.text}"
+
+
+def _cmd_mission(gcs: GcsClient, args) -> int:
+    from tools import mission_files
+    from tools.gcs_client import mission as gm
+
+    try:
+        if args.action == "upload":
+            mission = args.mission
+            transfer = gm.upload(gcs, mission)
+            print(f"uploaded {_mission_summary(mission.count)} {_transfer_line(transfer)}")
+            _print_texts(transfer.statustexts)
+        elif args.action == "download":
+            mission, transfer = gm.download(gcs)
+            print(f"downloaded {_mission_summary(mission.count)} {_transfer_line(transfer)}")
+            _print_mission(mission)
+            mission_files.write_mission(args.file, mission)
+            kind = "QGroundControl plan" if args.file.endswith(".plan") else mission_files.WPL_HEADER
+            print(f"wrote {args.file} ({kind})")
+        elif args.action == "clear":
+            transfer = gm.clear(gcs)
+            print(f"cleared the mission {_transfer_line(transfer)}")
+            _print_texts(transfer.statustexts)
+        elif args.action == "current":
+            print(f"current item: {gm.set_current(gcs, args.seq)} (MISSION_CURRENT)")
+        else:
+            return _mission_start(gcs, args)
+    except gm.MissionRefused as ex:
+        print(f"error: {ex}", file=sys.stderr)
+        return EXIT_REFUSED
+    return EXIT_OK
+
+
+def _mission_start(gcs: GcsClient, args) -> int:
+    from tools.gcs_client import mission as gm
+
+    started = gm.start(gcs, args.first, arm=not args.no_arm, by_mode=args.by_mode)
+    for what, ack in started.acks:
+        code = _report_ack(what, ack)
+        if code != EXIT_OK:
+            return code
+    if not started.running:
+        print(f"error: {started.how} was accepted but no heartbeat showed AUTO, armed within 3 s", file=sys.stderr)
+        return EXIT_REFUSED
+    print(f"mission running: AUTO, armed (started with {started.how})", flush=True)
+    if not args.follow:
+        return EXIT_OK
+    flight = gm.follow(gcs, timeout_s=args.timeout, on_event=lambda event: print(_follow_line(event), flush=True))
+    if flight.completed:
+        print(f"mission complete: {len(flight.reached)} items reached in {flight.vehicle_duration_s:.1f} s "
+              f"(vehicle time, {flight.wall_duration_s:.1f} s wall)")
+        return EXIT_OK
+    print(f"mission not complete: {flight.reason}", file=sys.stderr)
+    return EXIT_REFUSED
+
+
 def _cmd_run(gcs: GcsClient, args) -> int:
-    from tools import scenarios
+    from tools import mission_run, scenarios
+
+    if args.scenario in mission_run.SCENARIOS:
+        return _run_mission(gcs, args)
 
     try:
         scenario = scenarios.build(args.scenario, args.rate, args.duration, args.option or [])
@@ -258,10 +346,29 @@ def _cmd_run(gcs: GcsClient, args) -> int:
     return EXIT_OK if result.completed else EXIT_REFUSED
 
 
-def _scenario_list() -> str:
-    from tools import scenarios
+def _run_mission(gcs: GcsClient, args) -> int:
+    from tools import mission_run
 
-    return scenarios.describe_all()
+    if args.csv or args.rate is not None:
+        print("error: run mission takes no --csv or --rate: it streams no targets; the stack's log folder holds "
+              "the track (truth.csv) and the mission (mission.txt), which `uuv-plot truth.csv` draws together",
+              file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        scenario = mission_run.build(args.scenario, args.option or [])
+    except ValueError as ex:
+        print(f"error: {ex}", file=sys.stderr)
+        return EXIT_USAGE
+    result = mission_run.run(gcs, scenario, depth_m=args.depth, arm=not args.no_arm, timeout_s=args.duration,
+                             progress=lambda line: print(line, flush=True))
+    print(mission_run.summary(result))
+    return EXIT_OK if result.completed else EXIT_REFUSED
+
+
+def _scenario_list() -> str:
+    from tools import mission_run, scenarios
+
+    return scenarios.describe_all() + "\n" + mission_run.describe_all()
 
 
 class _ListScenarios(argparse.Action):
@@ -327,12 +434,31 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--seconds", type=float, default=None, help="stop after S wall seconds")
     w.add_argument("--interval", type=float, default=1.0, help="seconds between lines (default 1)")
 
-    r = sub.add_parser("run", help="fly a scripted scenario in GUIDED (see --list)")
+    mi = sub.add_parser("mission", help="missions: upload FILE | download FILE | clear | current SEQ | start")
+    msub = mi.add_subparsers(dest="action", required=True, metavar="ACTION")
+    up = msub.add_parser("upload", help="upload a QGroundControl .plan or QGC WPL 110 file (seq 0 = home)")
+    up.add_argument("file", metavar="FILE")
+    down = msub.add_parser("download", help="download the vehicle's mission to FILE (.plan: QGroundControl "
+                                            "plan, else QGC WPL 110)")
+    down.add_argument("file", metavar="FILE")
+    msub.add_parser("clear", help="clear the vehicle's mission (MISSION_CLEAR_ALL)")
+    cur = msub.add_parser("current", help="fly item SEQ next (MISSION_SET_CURRENT)")
+    cur.add_argument("seq", type=int, metavar="SEQ")
+    st = msub.add_parser("start", help="arm if disarmed, then MISSION_START (ArduSub: AUTO, armed)")
+    st.add_argument("--first", type=int, default=0, help="item to start from (default 0: where the mission stands)")
+    st.add_argument("--by-mode", action="store_true", help="switch to mode AUTO instead of sending MISSION_START")
+    st.add_argument("--no-arm", action="store_true", help="do not arm (fail if disarmed)")
+    st.add_argument("--follow", action="store_true",
+                    help="then report each MISSION_ITEM_REACHED and where the vehicle was, until the mission ends")
+    st.add_argument("--timeout", type=float, default=3600.0, help="--follow gives up after this vehicle time, s")
+
+    r = sub.add_parser("run", help="fly a scripted scenario in GUIDED, or a mission in AUTO (see --list)")
     r.add_argument("--list", action=_ListScenarios, nargs=0, help="list the scenarios and their options, then exit")
-    r.add_argument("scenario", help="paper, steps, roll180 or lawnmower")
+    r.add_argument("scenario", help="paper, steps, roll180, lawnmower or mission")
     r.add_argument("--depth", type=float, default=3.0, help="start depth, m (default 3; must stay below the surface)")
     r.add_argument("--rate", type=float, default=None, help="target stream rate, Hz (default: the scenario's)")
-    r.add_argument("--duration", type=float, default=None, help="vehicle seconds (default: the scenario's)")
+    r.add_argument("--duration", type=float, default=None,
+                   help="vehicle seconds (default: the scenario's; mission: the most it may take)")
     r.add_argument("--option", action="append", metavar="KEY=VALUE", help="a scenario option (see --list)")
     r.add_argument("--csv", default=None,
                    help="record sent targets and vehicle reports to this CSV (uuv-plot reads it)")
@@ -346,7 +472,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 _HANDLERS = {"arm": _cmd_arm, "disarm": _cmd_arm, "mode": _cmd_mode, "goto": _cmd_goto, "attitude": _cmd_attitude,
-             "param": _cmd_param, "watch": _cmd_watch, "run": _cmd_run}
+             "param": _cmd_param, "watch": _cmd_watch, "mission": _cmd_mission, "run": _cmd_run}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -356,6 +482,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             parse_mode(args.name)
         except ValueError as ex:
+            parser.error(str(ex))
+    if args.command == "mission" and args.action == "upload":
+        from tools.mission_files import read_mission
+
+        try:
+            args.mission = read_mission(args.file)  # a bad file is said before any vehicle is looked for
+        except ConfigError as ex:
             parser.error(str(ex))
     try:
         key = read_key_file(args.signing_key) if args.signing_key else None

@@ -1,5 +1,7 @@
 """Mission files: QGroundControl .plan (JSON) and QGC WPL 110 (text, as pymavlink's mavwp reads and writes it).
 
+:func:`read_mission` also reads the mission file the autopilot keeps (``mission.txt`` in a uuv-sim log folder).
+
 Both read into, and write from, a :class:`uuv_autopilot.mission.items.Mission`
 (seq 0 is home, as ArduPilot and both formats keep it).
 
@@ -39,6 +41,8 @@ from protocols.errors import ConfigError
 from protocols.mission import DEG_E7, LOCAL_M_E4, LOCATION_COMMANDS, MissionCmd
 from uuv_autopilot.atomic_file import atomic_write
 from uuv_autopilot.mission.items import Mission, MissionItem
+from uuv_autopilot.mission.store import FILE_HEADER as STORE_HEADER
+from uuv_autopilot.mission.store import decode_mission
 
 WPL_HEADER = "QGC WPL 110"
 WPL_FIELDS = ("seq", "current", "frame", "command", "param1", "param2", "param3", "param4", "x", "y", "z",
@@ -249,16 +253,22 @@ def format_plan(mission: Mission) -> str:
 
 
 def read_mission(path: PathLike) -> Mission:
-    """A .plan (JSON) or QGC WPL 110 file, told apart by its content."""
+    """A .plan (JSON), a QGC WPL 110 file, or the autopilot's stored mission (uuv_autopilot.mission.store).
+
+    Told apart by the content; a file named .plan is read as a plan, so its
+    errors are the JSON ones.
+    """
     path = Path(path)
     text = _read_text(path)
     stripped = text.lstrip()
-    if stripped.startswith("{"):
+    if stripped.startswith("{") or path.suffix == ".plan":
         return parse_plan(text, path)
     if stripped.startswith("QGC WPL"):
         return parse_wpl(text, path)
+    if stripped.startswith(STORE_HEADER):
+        return decode_mission(text.encode("utf-8"), path)
     raise ConfigError(f"{path}: neither a QGroundControl .plan (a JSON object) nor a mission text file (first "
-                      f"line {WPL_HEADER!r})")
+                      f"line {WPL_HEADER!r}) nor a mission the autopilot stored (first line {STORE_HEADER!r})")
 
 
 def write_mission(path: PathLike, mission: Mission) -> None:

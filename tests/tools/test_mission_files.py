@@ -175,3 +175,18 @@ def test_an_empty_mission_cannot_be_written_as_a_plan():
     with pytest.raises(ConfigError, match="no home"):
         format_plan(Mission())
     assert format_wpl(Mission()) == "QGC WPL 110\n"
+
+
+def test_the_mission_file_the_autopilot_keeps_reads_as_its_items(tmp_path):
+    from uuv_autopilot.mission.store import encode_mission
+
+    path = tmp_path / "mission.txt"
+    path.write_bytes(encode_mission(MISSION))
+    assert same(read_mission(path), MISSION)
+
+
+def test_a_file_named_plan_is_read_as_a_plan_so_its_error_is_the_json_one(tmp_path):
+    path = tmp_path / "survey.plan"
+    path.write_text("fileType: Plan\n")
+    with pytest.raises(ConfigError, match="survey.plan:1: not JSON"):
+        read_mission(path)

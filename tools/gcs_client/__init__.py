@@ -10,11 +10,15 @@ tracking       :class:`TelemetryTracker`: the vehicle's last reports, message by
 client         :class:`GcsClient`: a connection plus the command and parameter
                protocols with retries and the GUIDED target messages
 motions        :func:`goto`, :func:`hold_attitude` (on vehicle time), :func:`watch`
+mission        the mission protocol: :func:`~mission.upload`, :func:`~mission.download`,
+               :func:`~mission.clear`, :func:`~mission.set_current`, :func:`~mission.start`,
+               :func:`~mission.follow` (each MISSION_ITEM_REACHED and where the vehicle was)
 reports        the frozen values all of them hand out (heartbeat, STATUSTEXT,
                COMMAND_ACK, PARAM_VALUE, telemetry, motion results)
 =============  ===================================================================
 """
 
+from tools.gcs_client import mission
 from tools.gcs_client.client import GcsClient
 from tools.gcs_client.connection import DEFAULT_CONNECT, GCS_SYSTEM_ID, VehicleConnection
 from tools.gcs_client.motions import GOTO_FRAMES, goto, hold_attitude, watch
@@ -35,5 +39,5 @@ from tools.gcs_client.reports import (
 __all__ = [
     "DEFAULT_CONNECT", "GCS_SYSTEM_ID", "GOTO_FRAMES", "CommandAck", "GcsClient", "MotionProgress", "MotionResult",
     "NoVehicleError", "ParamSetResult", "ParamValue", "StatusText", "Telemetry", "VehicleConnection",
-    "VehicleHeartbeat", "WatchTick", "goto", "hold_attitude", "parse_mode", "watch",
+    "VehicleHeartbeat", "WatchTick", "goto", "hold_attitude", "mission", "parse_mode", "watch",
 ]

@@ -99,7 +99,7 @@ class GcsClient(VehicleConnection):
                         self.poll_for(reason_wait_s)
                     return CommandAck(int(command), int(msg.result), self.take_statustexts())
         raise NoVehicleError(f"no COMMAND_ACK for {command_name(command)} after {retries + 1} tries "
-                             f"({timeout_s:g} s each): the vehicle stopped answering{self._signing_hint()}")
+                             f"({timeout_s:g} s each): the vehicle stopped answering{self.signing_hint()}")
 
     def set_mode(self, mode: Mode | str) -> CommandAck:
         """MAV_CMD_DO_SET_MODE with ArduSub's custom mode number."""
@@ -168,7 +168,7 @@ class GcsClient(VehicleConnection):
                 return ParamSetResult(name, float(value), echo, accepted,
                                       "" if accepted else "; ".join(t.text for t in texts))
         raise NoVehicleError(f"no PARAM_VALUE echo for {name} after {retries + 1} PARAM_SETs: "
-                             f"the vehicle has no parameter {name} or stopped answering{self._signing_hint()}")
+                             f"the vehicle has no parameter {name} or stopped answering{self.signing_hint()}")
 
     def param_list(self, *, quiet_s: float = 0.5, retries: int | None = None,
                    timeout_s: float = 30.0) -> tuple[ParamValue, ...]:
@@ -205,7 +205,7 @@ class GcsClient(VehicleConnection):
             collect(quiet_s)
         if count is None:
             raise NoVehicleError("no PARAM_VALUE in answer to PARAM_REQUEST_LIST: the vehicle does not answer"
-                                 + self._signing_hint())
+                                 + self.signing_hint())
         missing = [i for i in range(count) if i not in got]
         if missing:
             raise LinkError(f"parameter list incomplete after {retries} retries: {len(missing)} of {count} "

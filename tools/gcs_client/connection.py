@@ -110,6 +110,11 @@ class VehicleConnection:
         return self._sock.getsockname()
 
     @property
+    def mav(self):
+        """The link's pymavlink encoder: ``mav.<message>_send(...)`` sends one message to the vehicle."""
+        return self._tx
+
+    @property
     def target(self) -> tuple[int, int]:
         """(system id, component id) of the vehicle; NoVehicleError before its heartbeat."""
         if self._target is None:
@@ -201,7 +206,7 @@ class VehicleConnection:
             self._last_hb_vehicle = vt
             self._tx.heartbeat_send(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, MavState.ACTIVE)
 
-    def _signing_hint(self) -> str:
+    def signing_hint(self) -> str:
         """Why the vehicle may be ignoring us, for the errors of an unanswered request."""
         if self._vehicle_signs and not self.signing:
             return " (its packets are signed: it ignores unsigned commands; give its key with --signing-key)"
