@@ -10,7 +10,14 @@ Three kinds of log, told apart by their first line:
 - plant truth log (:mod:`sitl.truth_log`): trajectory (plan view and depth),
   attitude (Euler angles and quaternion), thrust and command per thruster.
   Metrics: depth range, max |thrust|, fraction of rows with a saturated
-  command (|cmd| >= 0.999), fraction stalled.
+  command (|cmd| >= 0.999), fraction stalled. With a mission (``--mission
+  FILE``, else the ``mission.txt`` the stack keeps beside the log) the
+  trajectory figure also draws the mission path (the path AUTO plans for it,
+  :mod:`tools.mission_path`, from where the vehicle was when AUTO started:
+  the first AUTO row of the ``controller.csv`` beside the log, else the first
+  row), each navigation item numbered where it is reached, a side view (east,
+  depth), and the metrics give the largest distance of the track from that
+  path while in AUTO (the whole log without a controller log).
 - scenario log (:mod:`tools.scenarios`, written by ``uuv-gcs run --csv``):
   position vs the setpoint, attitude error angle, quaternion vs the setpoint.
   Metrics: RMS/max position error, RMS/max attitude error angle.
@@ -33,10 +40,13 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from protocols.ardusub import Mode
 from protocols.errors import ConfigError
 from sitl.truth_log import FORMAT as TRUTH_FORMAT
 from sitl.truth_log import TruthLog, read_truth_log
 from tools.cycle_metrics import CycleMetrics, peak, per_cycle, rms
+from tools.mission_files import read_mission
+from tools.mission_path import PlannedPath, origin_from_command, planned_path
 from tools.scenarios import ScenarioLog, is_scenario_log, read_scenario_log
 from uuv_autopilot.controller_log import MAGIC as CONTROLLER_MAGIC
 from uuv_autopilot.controller_log import ControllerLog, is_controller_log, read_log
@@ -45,6 +55,7 @@ KIND_CONTROLLER = "controller"
 KIND_TRUTH = "truth"
 KIND_SCENARIO = "scenario"
 CMD_SATURATED = 0.999
+SAME_PLACE_M = 0.3  # mission items reached closer than this share one label in the plan view
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
 
@@ -67,6 +78,8 @@ class Metrics:
     max_depth_m: float | None = None
     stalled_fraction: float | None = None
     cycles: tuple[CycleMetrics, ...] = ()
+    mission_file: str | None = None
+    max_off_mission_path_m: float | None = None
 
 
 def log_kind(path: str | os.PathLike) -> str:
@@ -110,17 +123,78 @@ def _controller_metrics(log: ControllerLog, cycle_s: float | None) -> Metrics:
     )
 
 
-def _truth_metrics(log: TruthLog, path: str) -> Metrics:
+def _truth_metrics(log: TruthLog, path: str, overlay: MissionOverlay | None = None) -> Metrics:
     t = log.time_s
     depth = log.position_ned_m[:, 2]
     sat = np.any(np.abs(log.commands) >= CMD_SATURATED, axis=1) if log.commands.shape[1] else np.zeros(len(t), bool)
+    off = None
+    if overlay is not None and overlay.in_auto.any() and len(overlay.planned.points_m) > 1:
+        off = float(np.max(distance_to_path(log.position_ned_m[overlay.in_auto], overlay.planned.points_m)))
     return Metrics(
         KIND_TRUTH, path, len(t), float(t[-1] - t[0]) if len(t) else 0.0,
         saturation_fraction=float(np.mean(sat)) if len(t) else math.nan,
         max_abs_thrust_n=float(np.max(np.abs(log.thrust_n))) if log.thrust_n.size else None,
         min_depth_m=_min_or_nan(depth), max_depth_m=peak(depth),
         stalled_fraction=float(np.mean(log.stalled)) if len(t) else math.nan,
+        mission_file=overlay.path if overlay is not None else None, max_off_mission_path_m=off,
     )
+
+
+# -- the mission beside a truth log ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MissionOverlay:
+    """A mission to draw over a truth log: the file, its planned path, the log rows flown in AUTO."""
+
+    path: str
+    planned: PlannedPath
+    in_auto: np.ndarray  # (N,) bool, per truth-log row
+
+
+def distance_to_path(points: np.ndarray, path: np.ndarray, chunk: int = 2048) -> np.ndarray:
+    """Each point's (N x 3) distance to the polyline path (M x 3)."""
+    a, b = path[:-1], path[1:]
+    d = b - a
+    dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-18)
+    out = np.empty(len(points))
+    for i in range(0, len(points), chunk):
+        p = points[i:i + chunk, None, :]
+        s = np.clip(np.einsum("nmk,mk->nm", p - a, d) / dd, 0.0, 1.0)
+        out[i:i + chunk] = np.min(np.linalg.norm(p - (a + s[..., None] * d), axis=2), axis=1)
+    return out
+
+
+def _auto_rows(log: TruthLog, log_path: str) -> tuple[np.ndarray, int]:
+    """Which truth rows were flown in AUTO (by the controller.csv beside the log), and the row AUTO started at."""
+    controller = os.path.join(os.path.dirname(os.path.abspath(log_path)), "controller.csv")
+    everything = np.ones(len(log.time_s), bool)
+    if not (os.path.exists(controller) and is_controller_log(controller)):
+        return everything, 0
+    clog = read_log(controller)
+    if "mode" not in clog.names or not np.any(clog["mode"] == Mode.AUTO):
+        return everything, 0
+    auto = clog["mode"] == Mode.AUTO
+    nearest = np.clip(np.searchsorted(clog["time_s"], log.time_s), 0, len(auto) - 1)
+    rows = auto[nearest]
+    return rows, int(np.argmax(rows))
+
+
+def mission_overlay(log: TruthLog, log_path: str, mission_file: str | None) -> MissionOverlay | None:
+    """The mission to draw (mission_file, else mission.txt beside the log), None when there is none to draw."""
+    if mission_file is None:
+        beside = os.path.join(os.path.dirname(os.path.abspath(log_path)), "mission.txt")
+        if not os.path.exists(beside):
+            return None
+        mission_file = beside
+    mission = read_mission(mission_file)
+    if not mission.present or not len(log.time_s):
+        return None
+    in_auto, start = _auto_rows(log, log_path)
+    q = log.q[start]
+    heading = math.atan2(2 * (q[0] * q[3] + q[1] * q[2]), 1 - 2 * (q[2] ** 2 + q[3] ** 2))
+    planned = planned_path(mission, origin_from_command(log.header.command), tuple(log.position_ned_m[start]), heading)
+    return MissionOverlay(mission_file, planned, in_auto)
 
 
 def _min_or_nan(x: np.ndarray) -> float:
@@ -138,19 +212,23 @@ def _scenario_metrics(log: ScenarioLog, cycle_s: float | None) -> Metrics:
     )
 
 
-def analyse(path: str | os.PathLike, cycle_s: float | None = None) -> Metrics:
-    """The metrics of any log (ConfigError for an unknown or broken file)."""
+def _read_truth(path: str) -> TruthLog:
+    try:
+        return read_truth_log(path)
+    except ValueError as ex:
+        raise ConfigError(str(ex)) from None
+
+
+def analyse(path: str | os.PathLike, cycle_s: float | None = None, mission_file: str | None = None) -> Metrics:
+    """The metrics of any log (ConfigError for an unknown or broken file); mission_file: a truth log's mission."""
     path = os.fspath(path)
     kind = log_kind(path)
     if kind == KIND_CONTROLLER:
         return _controller_metrics(read_log(path), cycle_s)
     if kind == KIND_SCENARIO:
         return _scenario_metrics(read_scenario_log(path), cycle_s)
-    try:
-        log = read_truth_log(path)
-    except ValueError as ex:
-        raise ConfigError(str(ex)) from None
-    return _truth_metrics(log, path)
+    log = _read_truth(path)
+    return _truth_metrics(log, path, mission_overlay(log, path, mission_file))
 
 
 # -- figures -------------------------------------------------------------------------------------------------
@@ -247,15 +325,43 @@ def _euler_deg(q: np.ndarray) -> np.ndarray:
     return np.degrees(np.column_stack([roll, pitch, yaw]))
 
 
-def _truth_figures(plt, log: TruthLog, out_dir: str, stem: str) -> list[str]:
+def _draw_mission(plan, side, overlay: MissionOverlay) -> None:
+    m = overlay.planned.points_m
+    label = f"mission ({os.path.basename(overlay.path)})"
+    plan.plot(m[:, 1], m[:, 0], "--", color="tab:orange", label=label)
+    side.plot(m[:, 1], m[:, 2], "--", color="tab:orange", label=label)
+    labels: list[tuple[tuple[float, float], list[str]]] = []  # items reached at one place share a label
+    for seq, (n, e, d) in overlay.planned.reached:
+        plan.plot(e, n, "o", color="tab:orange", markersize=4)
+        side.plot(e, d, "o", color="tab:orange", markersize=4)
+        near = [names for (ln, le), names in labels if math.hypot(ln - n, le - e) < SAME_PLACE_M]
+        if near:
+            near[0].append(str(seq))
+        else:
+            labels.append(((n, e), [str(seq)]))
+    for (n, e), names in labels:
+        plan.annotate(",".join(names), (e, n), textcoords="offset points", xytext=(4, 4), fontsize="small")
+
+
+def _truth_figures(plt, log: TruthLog, out_dir: str, stem: str, overlay: MissionOverlay | None = None) -> list[str]:
     t = log.time_s
     p = log.position_ned_m
     out = []
-    fig, (plan, depth) = plt.subplots(1, 2, figsize=(11, 4.5))
-    plan.plot(p[:, 1], p[:, 0])
+    if overlay is None:
+        fig, (plan, depth) = plt.subplots(1, 2, figsize=(11, 4.5))
+    else:
+        fig, (plan, side, depth) = plt.subplots(1, 3, figsize=(16, 4.5))
+        side.plot(p[:, 1], p[:, 2], label="track")
+        side.invert_yaxis()
+        side.set_xlabel("east (m)")
+        side.set_ylabel("depth (m)")
+        _draw_mission(plan, side, overlay)
+    plan.plot(p[:, 1], p[:, 0], label="track", zorder=1)
     plan.set_xlabel("east (m)")
     plan.set_ylabel("north (m)")
     plan.set_aspect("equal", adjustable="datalim")
+    if overlay is not None:
+        plan.legend(loc="best", fontsize="small")
     depth.plot(t, p[:, 2])
     depth.invert_yaxis()
     depth.set_xlabel("time (s)")
@@ -303,8 +409,8 @@ def _scenario_figures(plt, log: ScenarioLog, out_dir: str, stem: str) -> list[st
     return out
 
 
-def figures(path: str | os.PathLike, out_dir: str | None = None) -> tuple[str, ...]:
-    """Write the standard PNG figures of a log; returns their paths."""
+def figures(path: str | os.PathLike, out_dir: str | None = None, mission_file: str | None = None) -> tuple[str, ...]:
+    """Write the standard PNG figures of a log; returns their paths. mission_file: a truth log's mission."""
     path = os.fspath(path)
     kind = log_kind(path)
     out_dir = out_dir or os.path.dirname(os.path.abspath(path))
@@ -315,11 +421,8 @@ def figures(path: str | os.PathLike, out_dir: str | None = None) -> tuple[str, .
         return tuple(_controller_figures(plt, read_log(path), out_dir, stem))
     if kind == KIND_SCENARIO:
         return tuple(_scenario_figures(plt, read_scenario_log(path), out_dir, stem))
-    try:
-        log = read_truth_log(path)
-    except ValueError as ex:
-        raise ConfigError(str(ex)) from None
-    return tuple(_truth_figures(plt, log, out_dir, stem))
+    log = _read_truth(path)
+    return tuple(_truth_figures(plt, log, out_dir, stem, mission_overlay(log, path, mission_file)))
 
 
 # -- command line --------------------------------------------------------------------------------------------
@@ -347,6 +450,9 @@ def report(m: Metrics) -> str:
         lines.append(f"  depth           {_fmt(m.min_depth_m, '.2f')} .. {_fmt(m.max_depth_m, '.2f')} m")
     if m.stalled_fraction is not None:
         lines.append(f"  stalled         {_fmt(100.0 * m.stalled_fraction, '.1f')} % of rows")
+    if m.mission_file is not None:
+        lines.append(f"  mission path    {_fmt(m.max_off_mission_path_m, '.3f')} m at most off it in AUTO "
+                     f"({m.mission_file})")
     if m.cycles:
         lines.append("  cycle  start s  rms|x~| m  max|x~| m  rms ang deg  max ang deg  max|tau|   sat %")
         for c in m.cycles:
@@ -366,6 +472,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also print metrics per S-second cycle (the paper: 20); a scenario log's own cycle by default")
     p.add_argument("--json", default=None, metavar="FILE", help="write the metrics as JSON")
     p.add_argument("--no-figures", action="store_true", help="metrics only")
+    p.add_argument("--mission", default=None, metavar="FILE",
+                   help="a truth log's mission (.plan, QGC WPL 110 or the stack's mission.txt; default: the "
+                        "mission.txt beside the log)")
     return p
 
 
@@ -379,8 +488,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if cycle is None and log_kind(args.log) == KIND_SCENARIO:
             own = float(read_scenario_log(args.log).meta("cycle_s", "0") or 0.0)
             cycle = own if own > 0.0 else None
-        metrics = analyse(args.log, cycle)
-        written = () if args.no_figures else figures(args.log, args.out)
+        metrics = analyse(args.log, cycle, args.mission)
+        written = () if args.no_figures else figures(args.log, args.out, args.mission)
     except (ConfigError, OSError) as ex:
         print(f"error: {ex}", file=sys.stderr)
         return EXIT_FAILED

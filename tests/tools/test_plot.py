@@ -130,3 +130,68 @@ def test_cycle_must_be_positive(paper_log):
     path, _ = paper_log
     assert plot.main([str(path), "--cycle", "0", "--no-figures"]) == 2
     assert np.isfinite(plot.analyse(path).rms_position_error_m)
+
+
+def write_mission_run(folder, auto_from_s=0.5):
+    """A stack's log folder: a truth log flown in MANUAL (a 3 m excursion east) then in AUTO (north, a sine
+    0.1 m east of the line), the controller log's mode column, and the mission (a waypoint 6 m north)."""
+    from tools.mission_files import write_mission
+    from uuv_autopilot.controller_log import MAGIC, columns
+    from uuv_autopilot.mission.items import Mission, MissionItem
+    from uuv_autopilot.mission.store import encode_mission
+
+    header = TruthLogHeader(vehicle="bluerov2_heavy", thrusters=(), esc_indices=(), physics_rate_hz=400.0,
+                            odometry_rate_hz=100.0, clock="lockstep", seed=1, model_error=0.0,
+                            command="uuv-plant --home 63.454,10.376,0.0,0.0")
+    w = TruthLogWriter(folder / "truth.csv", header)
+    names = columns(0, (), ("mode", "armed"))
+    rows = []
+    for k in range(160):
+        t = 0.05 * k
+        if t < auto_from_s:
+            n, e = 0.0, 3.0 if 0.1 <= t < 0.3 else 0.0
+        else:
+            n = min(6.0, t - auto_from_s)
+            e = 0.1 * math.sin(math.pi * n / 6.0)
+        w.write(t, (n, e, 2.0, 1.0, 0.0, 0.0, 0.0) + (0.0,) * 6, (), (), k, stalled=False)
+        row = dict.fromkeys(names, 0.0)
+        row.update(time_s=t, pos_n_m=n, pos_e_m=e, pos_d_m=2.0, mode=3.0 if t >= auto_from_s else 19.0)
+        rows.append(",".join(repr(row[c]) for c in names))
+    w.close()
+    (folder / "controller.csv").write_text("\n".join([MAGIC, ",".join(names)] + rows) + "\n")
+    mission = Mission((MissionItem(0, 0, 16, x=634540000, y=103760000),
+                       MissionItem(1, 1, 16, x=60000, y=0, z=2.0)))  # LOCAL_NED: 6 m north, 2 m deep
+    (folder / "mission.txt").write_bytes(encode_mission(mission))
+    write_mission(folder / "other.plan", Mission(mission.items[:1] + (MissionItem(1, 1, 16, x=0, y=60000, z=2.0),)))
+
+
+def test_a_truth_log_with_its_mission_beside_it_draws_the_mission_and_measures_the_track_off_it_in_auto(
+        tmp_path, capsys):
+    write_mission_run(tmp_path)
+    path = tmp_path / "truth.csv"
+    m = plot.analyse(path)
+    # the sine's 0.1 m, not the MANUAL excursion's 3 m: only the AUTO rows count, from where AUTO started
+    assert m.max_off_mission_path_m == pytest.approx(0.1, abs=1e-3)
+    assert m.mission_file == str(tmp_path / "mission.txt")
+    assert plot.main([str(path), "--out", str(tmp_path / "figs")]) == 0
+    assert png_ok(tmp_path / "figs" / "truth_trajectory.png")
+    assert "mission path    0.100 m at most off it in AUTO" in capsys.readouterr().out
+    # another mission (6 m east) given on the command line: the track is then up to 6 m off it
+    other = plot.analyse(path, mission_file=str(tmp_path / "other.plan"))
+    assert other.max_off_mission_path_m == pytest.approx(6.0, abs=1e-6)  # at the end: 6 m north of its start
+
+
+def test_planned_path_is_autos_carrot_with_each_navigation_item_where_it_is_reached():
+    from tools.mission_path import origin_from_command, planned_path
+    from uuv_autopilot.mission.items import Mission, MissionItem
+
+    mission = Mission((MissionItem(0, 0, 16), MissionItem(1, 1, 16, x=40000, y=0, z=3.0),
+                       MissionItem(2, 2, 178, param2=0.3), MissionItem(3, 1, 18, param1=1.0, param3=2.0, x=40000,
+                                                                        y=40000, z=3.0), MissionItem(4, 1, 21)))
+    origin = origin_from_command("uuv-plant --home 47.0,8.0,400.0,0.0")
+    assert (origin.lat_deg, origin.alt_m) == (47.0, 400.0)
+    path = planned_path(mission, origin, (0.0, 0.0, 3.0))
+    assert path.complete and [seq for seq, _ in path.reached] == [1, 3, 4]
+    east = path.points_m[:, 1]
+    assert east.max() == pytest.approx(6.0, abs=0.01)  # round the circle of 2 m about (4, 4): out to east 6
+    assert path.points_m[-1][2] == pytest.approx(-0.1)  # NAV_LAND: up to SURFACE_DEPTH
