@@ -140,3 +140,20 @@ def test_a_waypoints_hold_is_spent_at_the_waypoint_with_ardusubs_acceptance_radi
     leg = range(reached_at[1])
     assert max(math.dist(track.position_m[k], track.target_m[k]) for k in leg) < 0.05  # measured 0.01
     assert math.dist(track.position_m[reached_at[1]], (10.0, 0.0, 5.0)) < 0.05  # measured 0.001
+
+
+def test_a_condition_yaw_turn_stops_at_its_heading_without_overshoot():
+    """Fed a turn at 15 deg/s that stopped dead at the heading, the filtered attitude reference carried on 18 deg
+    past it (its error dynamics (s + 0.5)^3 started with the rate still in them) and came back over 10 s."""
+    flight = Flight({}, start_ned_m=START)
+    mission = Mission(MISSION.items[:1] + (
+        MissionItem(1, int(Frame.MISSION), int(C.CONDITION_YAW), param1=270.0, param2=15.0),
+        at(2, C.NAV_WAYPOINT, 0.0, 10.0, 5.0)))  # flown east facing west
+    settings = auto_settings(flight.params)
+    mode = create_mode(Mode.AUTO, flight.mode_settings, MissionPlan(mission, ORIGIN, flight.limits, settings=settings))
+    mode.enter(flight.pose())
+    track = Track()
+    flight.fly(mode, 30.0, track, until=lambda: mode.state is MissionState.COMPLETE)
+    past = [math.degrees(math.remainder(math.radians(-90.0) - h, 2 * math.pi)) for h in track.heading_rad]
+    assert max(past) < 1.0  # turning left to -90: beyond it is below -90 (measured 0.06)
+    assert abs(past[-1]) < 1.0

@@ -160,7 +160,8 @@ def test_condition_yaw_turns_to_the_heading_and_holds_it_until_the_next_navigati
     v = Ideal(auto(other(1, C.CONDITION_YAW, param1=90.0, param2=10.0), local(2, C.NAV_WAYPOINT, 20.0, 0.0, 5.0),
                    local(3, C.NAV_WAYPOINT, 20.0, -20.0, 5.0)))
     v.fly(5.0)
-    assert heading(v.pose.q) == pytest.approx(math.radians(50.0), abs=math.radians(1.0))  # 10 deg/s
+    ramp_s = 10.0 / 30.0  # up to 10 deg/s at the default 30 deg/s^2 (UUV_REF_ATT_ACC)
+    assert heading(v.pose.q) == pytest.approx(math.radians(10.0 * (5.0 - ramp_s / 2)), abs=math.radians(0.1))
     assert v.setpoint.attitude.omega_t[2] == pytest.approx(math.radians(10.0))
     v.fly(5.0)
     assert 1 in v.reached()
@@ -168,6 +169,40 @@ def test_condition_yaw_turns_to_the_heading_and_holds_it_until_the_next_navigati
     assert heading(v.pose.q) == pytest.approx(math.radians(90.0))  # held while flying north to item 2
     v.fly(10.0)
     assert v.current() == [2, 3] and heading(v.pose.q) == pytest.approx(-math.pi / 2)  # then along the path west
+
+
+def test_condition_yaw_starts_and_stops_its_turn_at_the_acceleration_limit_and_never_passes_the_heading():
+    """A turn whose rate stops at once makes a filtered reference overshoot (18 deg in closed loop,
+    test_auto_flight): the target is a rest-to-rest turn within UUV_REF_ATT_ACC, followed as given."""
+    v = Ideal(auto(other(1, C.CONDITION_YAW, param1=90.0, param2=20.0), local(2, C.NAV_LOITER_UNLIM)))
+    a = SETTINGS.yaw_accel_rads2
+    headings, rates, accels = [], [], []
+    for _ in range(round(8.0 / DT)):
+        v.fly(DT)
+        att = v.setpoint.attitude
+        headings.append(heading(att.q_t))
+        rates.append(att.omega_t[2])
+        accels.append(att.omega_t_dot[2])
+        assert att.follow  # a consistent trajectory: the reference takes it as given
+    assert max(headings) <= math.radians(90.0) + 1e-12 and headings[-1] == pytest.approx(math.radians(90.0))
+    assert max(abs(r1 - r0) for r0, r1 in zip(rates, rates[1:])) <= a * DT + 1e-12
+    assert max(rates) == pytest.approx(math.radians(20.0)) and rates[-1] == 0.0
+    assert max(accels) == pytest.approx(a) and min(accels) == pytest.approx(-a)
+    assert v.reached() == [1]
+
+
+def test_condition_yaw_turns_from_where_the_vehicle_points_not_from_a_path_heading_it_has_not_turned_to():
+    mode = auto(local(1, C.NAV_WAYPOINT, 0.0, 10.0, 5.0, param1=1.0), other(2, C.DO_CHANGE_SPEED, param2=1.0),
+                other(3, C.CONDITION_YAW, param1=90.0), local(4, C.NAV_WAYPOINT, 0.0, 0.0, 5.0))
+    mode.enter(START)
+    pose, psi_t = START, []
+    while len(psi_t) < 10:  # the vehicle follows the carrot but never turns: it still points north
+        command = mode.update(ModeInput(DT, pose))
+        pose = Pose(tuple(command.setpoint.position.x_t), START.q, (0.0,) * 6)
+        if any(isinstance(e, ItemReached) and e.seq == 2 for e in mode.take_events()) or psi_t:
+            psi_t.append(heading(command.setpoint.attitude.q_t))
+    # leg 4 runs west (path heading -90); the turn to 90 starts from north and goes right, not from -90
+    assert psi_t[-1] > 0.0 and all(b >= a for a, b in zip(psi_t[2:], psi_t[3:]))
 
 
 def test_a_relative_condition_yaw_to_the_left_subtracts_from_the_heading():

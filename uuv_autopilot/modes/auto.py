@@ -10,8 +10,11 @@ position controller's) instead of filtering it again: a second filter whose
 speed limit is the carrot's own speed could never close the lag it built up
 while the carrot accelerated (1.1 m at 0.54 m/s), so a waypoint's hold would
 be spent still approaching it. A carrot the reference is far from (a jump)
-is filtered until caught up (gnc.reference_position). The heading target,
-which turns at a corner at once, is filtered as GUIDED's. What each command
+is filtered until caught up (gnc.reference_position). The heading target
+along the path, which turns at a corner at once, is filtered as GUIDED's;
+a CONDITION_YAW turn is planned here, rest to rest within UUV_REF_ATT_ACC at
+its rate, and followed as given too (a filtered turn whose rate stops dead
+at the heading overshoots it: 18 degrees at 15 deg/s). What each command
 does and when it is done is :mod:`uuv_autopilot.mission.tasks`; the order of
 the commands (DO_JUMP included) is :mod:`uuv_autopilot.mission.sequence`. As
 AP_Mission runs them:
@@ -31,7 +34,9 @@ AP_Mission runs them:
 
 The vehicle yaws along the path (the tangent of the leg; it keeps its heading
 on vertical legs and while holding) unless CONDITION_YAW has set a heading,
-which then holds until the next navigation command starts. The pilot sticks
+which then holds until the next navigation command starts; the turn starts
+from where the vehicle points (ArduSub turns from its attitude target, which
+never jumps; the path heading here does). The pilot sticks
 are ignored. The mode reads no clock: time advances by ModeInput.dt_s.
 
 Symbols
@@ -184,8 +189,9 @@ class AutoMode(FlightMode):
 
     def enter(self, pose: Pose) -> None:
         self._leg: Leg = HoldLeg(tuple(pose.position_ned_m), self._path())
-        self._yaw_t = heading(pose.q)
-        self._yaw_rate = 0.0
+        self._heading = heading(pose.q)  # measured, as of the last update
+        self._yaw_t = self._heading
+        self._yaw_rate = self._yaw_accel = 0.0
         self._yaw_override: ConditionYaw | None = None
         self._nav: NavTask | None = None
         self._do: DoTask | None = None
@@ -225,13 +231,17 @@ class AutoMode(FlightMode):
         carrot = self._leg.carrot()
         self._steer_yaw(carrot.heading_rad, carrot.heading_rate_rads, dt)
         q_t = from_euler(0.0, 0.0, self._yaw_t)
+        # follow (module docstring): the carrot always, the heading while CONDITION_YAW slews it within limits
         target = TargetPose(carrot.position_m, q_t, carrot.velocity_ms, carrot.accel_mss,
-                            ned_yaw_rate_in_target_frame(q_t, self._yaw_rate), follow_position=True)  # docstring
+                            ned_yaw_rate_in_target_frame(q_t, self._yaw_rate),
+                            ned_yaw_rate_in_target_frame(q_t, self._yaw_accel), follow_position=True,
+                            follow_attitude=self._yaw_override is not None)
         command = ModeCommand(target.setpoint())
         self._leg.advance(dt)
         if self._state is MissionState.ACTIVE:
             pose = inputs.pose
-            self._run(Situation(tuple(pose.position_ned_m), heading(pose.q), dt))
+            self._heading = heading(pose.q)
+            self._run(Situation(tuple(pose.position_ned_m), self._heading, dt))
             if self._nav is not None:
                 # a task may move on to its next leg (to the circle, then round it; to the point, then up)
                 self._leg = self._nav.leg
@@ -324,7 +334,10 @@ class AutoMode(FlightMode):
         task, effect = started
         self._do = task
         if isinstance(task, ConditionYaw):
+            # the slew starts at rest from where the vehicle points (ArduSub: from its attitude target, which
+            # never jumps), not from a path heading it may not have turned to yet
             self._yaw_override = task
+            self._yaw_t, self._yaw_rate, self._yaw_accel = self._heading, 0.0, 0.0
         if isinstance(effect, SetSpeed):
             self._speed_h_ms = effect.speed_ms
             if self._nav is not None:
@@ -373,16 +386,34 @@ class AutoMode(FlightMode):
         self._events.append(MissionFinished(self._current))
 
     def _steer_yaw(self, path_heading: float | None, path_rate: float, dt_s: float) -> None:
-        """psi_t toward CONDITION_YAW's heading at its rate, else along the path, else held."""
+        """psi_t toward CONDITION_YAW's heading, else along the path, else held."""
         if self._yaw_override is not None:
-            error = wrap_pi(self._yaw_override.heading_rad - self._yaw_t)
-            step = self._yaw_override.rate_rads * dt_s
-            if abs(error) <= step:
-                self._yaw_t, self._yaw_rate = self._yaw_override.heading_rad, 0.0
-            else:
-                self._yaw_rate = math.copysign(self._yaw_override.rate_rads, error)
-                self._yaw_t = wrap_pi(self._yaw_t + self._yaw_rate * dt_s)
-        elif self._nav is not None and path_heading is not None:
+            self._slew(self._yaw_override.heading_rad, self._yaw_override.rate_rads, dt_s)
+            return
+        self._yaw_accel = 0.0
+        if self._nav is not None and path_heading is not None:
             self._yaw_t, self._yaw_rate = path_heading, path_rate
         else:
             self._yaw_rate = 0.0
+
+    def _slew(self, target_rad: float, rate_rads: float, dt_s: float) -> None:
+        """One step of a turn to target_rad at rate_rads that starts and stops at the acceleration limit a.
+
+        With e the angle left and v the rate toward the target, the next rate v' is the largest (up to
+        rate_rads, within a dt_s of v) that keeps the state on or inside the braking parabola after the step,
+        v'^2 <= 2 a (e - (v + v') dt_s / 2); psi_t moves by the mean of the two rates, so it arrives at rest
+        without passing the target. The rate and its change are the fed-forward omega_t and omega_t_dot of a
+        trajectory followed as given.
+        """
+        a, dt = self.settings.yaw_accel_rads2, dt_s
+        error = wrap_pi(target_rad - self._yaw_t)
+        toward = 1.0 if error >= 0.0 else -1.0
+        e, v = abs(error), toward * self._yaw_rate
+        room = (-a * dt + math.sqrt(max(0.0, a * a * dt * dt + 8.0 * a * e - 4.0 * a * dt * v))) / 2.0
+        v_next = v + max(-a * dt, min(a * dt, max(0.0, min(rate_rads, room)) - v))
+        step = 0.5 * (v + v_next) * dt
+        if e <= step or (e <= 0.5 * a * dt * dt and abs(v_next) <= a * dt):
+            self._yaw_t, self._yaw_rate, self._yaw_accel = target_rad, 0.0, 0.0
+            return
+        self._yaw_t = wrap_pi(self._yaw_t + toward * step)
+        self._yaw_rate, self._yaw_accel = toward * v_next, toward * (v_next - v) / dt
