@@ -314,7 +314,8 @@ def _mission_start(gcs: GcsClient, args) -> int:
     print(f"mission running: AUTO, armed (started with {started.how})", flush=True)
     if not args.follow:
         return EXIT_OK
-    flight = gm.follow(gcs, timeout_s=args.timeout, on_event=lambda event: print(_follow_line(event), flush=True))
+    flight = gm.follow(gcs, after=started, timeout_s=args.timeout,
+                       on_event=lambda event: print(_follow_line(event), flush=True))
     if flight.completed:
         print(f"mission complete: {len(flight.reached)} items reached in {flight.vehicle_duration_s:.1f} s "
               f"(vehicle time, {flight.wall_duration_s:.1f} s wall)")

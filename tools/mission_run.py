@@ -225,7 +225,7 @@ def run(gcs: GcsClient, scenario: MissionScenario, *, depth_m: float = 3.0, arm:
         elif isinstance(event, gm.StatusText):
             say(f"  STATUSTEXT {event.severity_name}: {event.text}")
 
-    flight = gm.follow(gcs, timeout_s=timeout_s if timeout_s is not None else 3600.0, on_event=on_event)
+    flight = gm.follow(gcs, after=started, timeout_s=timeout_s if timeout_s is not None else 3600.0, on_event=on_event)
     return MissionRunResult(scenario.name, flight.completed, flown.count, transfer, started.how, flight,
                             tuple(reports))
 

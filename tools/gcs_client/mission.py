@@ -91,19 +91,6 @@ class MissionTransfer:
 
 
 @dataclass(frozen=True)
-class MissionStart:
-    """What start did: each command and its answer, and whether the heartbeat then showed AUTO, armed."""
-
-    how: str  # "MISSION_START" or "mode AUTO"
-    acks: tuple[tuple[str, CommandAck], ...]
-    running: bool
-
-    @property
-    def accepted(self) -> bool:
-        return all(ack.accepted for _, ack in self.acks)
-
-
-@dataclass(frozen=True)
 class ItemReached:
     """One MISSION_ITEM_REACHED and where the vehicle was (its last LOCAL_POSITION_NED and attitude)."""
 
@@ -136,6 +123,22 @@ class MissionFlight:
 
 
 FlightEvent = ItemReached | CurrentChanged | StatusText
+
+
+@dataclass(frozen=True)
+class MissionStart:
+    """What start did: each command and its answer, whether the heartbeat then showed AUTO, armed, and the
+    mission's events that came meanwhile (for :func:`follow`); vehicle_time_s: when the start was sent."""
+
+    how: str  # "MISSION_START" or "mode AUTO"
+    acks: tuple[tuple[str, CommandAck], ...]
+    running: bool
+    events: tuple[FlightEvent, ...] = ()
+    vehicle_time_s: float | None = None
+
+    @property
+    def accepted(self) -> bool:
+        return all(ack.accepted for _, ack in self.acks)
 
 
 def item_line(item: MissionItem) -> str:
@@ -383,12 +386,17 @@ def set_current(gcs: GcsClient, seq: int, *, item_timeout_s: float | None = None
 def start(gcs: GcsClient, first_seq: int = 0, *, arm: bool = True, by_mode: bool = False,
           confirm_s: float = 3.0) -> MissionStart:
     """Arm (unless armed, or arm is False), then MISSION_START from first_seq (0: where the mission stands) or,
-    with by_mode, mode AUTO (after MISSION_SET_CURRENT first_seq when it is > 0). Stops at the first refusal."""
+    with by_mode, mode AUTO (after MISSION_SET_CURRENT first_seq when it is > 0). Stops at the first refusal.
+
+    While the heartbeat is awaited (it comes once a wall second, which a lockstep stack may turn into many
+    seconds of mission) the mission's messages are kept in the result, for :func:`follow` to take on.
+    """
     acks: list[tuple[str, CommandAck]] = []
     how = "mode AUTO" if by_mode else "MISSION_START"
+    watch = _Watch(gcs)
 
     def done(running: bool = False) -> MissionStart:
-        return MissionStart(how, tuple(acks), running)
+        return MissionStart(how, tuple(acks), running, tuple(watch.events), watch.t0)
 
     hb = gcs.telemetry().heartbeat
     if not hb.armed:
@@ -402,13 +410,51 @@ def start(gcs: GcsClient, first_seq: int = 0, *, arm: bool = True, by_mode: bool
     if by_mode:
         if first_seq > 0:
             set_current(gcs, first_seq)
+        watch.t0 = gcs.vehicle_time_s
         acks.append(("mode AUTO", gcs.set_mode(Mode.AUTO)))
     else:
+        watch.t0 = gcs.vehicle_time_s
         acks.append((f"MISSION_START from item {first_seq}", gcs.command_long(Cmd.MISSION_START, (float(first_seq),))))
     if not acks[-1][1].accepted:
         return done()
-    hb = gcs.wait_state(lambda h: h.mode == Mode.AUTO and h.armed, timeout_s=confirm_s)
-    return done(hb is not None)
+    deadline = time.monotonic() + confirm_s
+    while time.monotonic() < deadline:
+        for msg in gcs.poll(0.05):
+            watch.take(msg)
+        hb = gcs.telemetry().heartbeat
+        if hb.mode == Mode.AUTO and hb.armed:
+            return done(True)
+    return done()
+
+
+class _Watch:
+    """The mission's messages as events: each MISSION_ITEM_REACHED stamped with the telemetry of its arrival,
+    MISSION_CURRENT when it changes; complete once COMPLETE follows an ACTIVE."""
+
+    def __init__(self, gcs: GcsClient, events: tuple[FlightEvent, ...] = (), t0: float | None = None) -> None:
+        self.gcs, self.events, self.t0 = gcs, [], t0
+        self.active_seen = self.complete = False
+        self.last: tuple[int, int] | None = None
+        for event in events:
+            self.record(event)
+
+    def record(self, event: FlightEvent) -> FlightEvent:
+        self.events.append(event)
+        if isinstance(event, CurrentChanged):
+            self.last = (event.seq, event.state)
+            self.active_seen = self.active_seen or event.state == MissionState.ACTIVE
+            self.complete = self.complete or (self.active_seen and event.state == MissionState.COMPLETE)
+        return event
+
+    def take(self, msg) -> FlightEvent | None:
+        kind = msg.get_type()
+        if kind == "MISSION_ITEM_REACHED":
+            tel = self.gcs.telemetry()
+            heading = math.degrees(to_euler(tel.q)[2]) if tel.q is not None else None
+            return self.record(ItemReached(int(msg.seq), tel.vehicle_time_s, tel.position_ned_m, heading))
+        if kind == "MISSION_CURRENT" and (int(msg.seq), int(msg.mission_state)) != self.last:
+            return self.record(CurrentChanged(int(msg.seq), int(msg.mission_state), self.gcs.vehicle_time_s))
+        return None
 
 
 def global_origin(gcs: GcsClient, *, timeout_s: float | None = None, retries: int | None = None) -> GlobalOrigin:
@@ -435,53 +481,49 @@ def global_origin(gcs: GcsClient, *, timeout_s: float | None = None, retries: in
     return got
 
 
-def follow(gcs: GcsClient, *, timeout_s: float = 3600.0,
-           on_event: Callable[[FlightEvent], None] | None = None) -> MissionFlight:
-    """Report the running mission until MISSION_CURRENT says COMPLETE, the vehicle leaves AUTO (or disarms), or
-    timeout_s of vehicle time passes. A COMPLETE counts only after ACTIVE was seen (an older one may be queued)."""
+def follow(gcs: GcsClient, *, after: MissionStart | None = None, timeout_s: float = 3600.0,
+           wall_timeout_s: float | None = None, on_event: Callable[[FlightEvent], None] | None = None) -> MissionFlight:
+    """Report the running mission until MISSION_CURRENT says COMPLETE, the vehicle leaves AUTO (or disarms),
+    timeout_s of vehicle time or wall_timeout_s of wall time pass; after: the start, whose events come first.
+    A COMPLETE counts only after ACTIVE was seen (an older one may still be on its way)."""
     gcs.wait_telemetry()
-    t0 = gcs.vehicle_time_s
-    wall0 = time.monotonic()
-    reached: list[ItemReached] = []
-    currents: list[CurrentChanged] = []
-    texts: list[StatusText] = []
-    active_seen = False
-    last: tuple[int, int] | None = None
     say = on_event or (lambda event: None)
+    watch = _Watch(gcs, after.events if after is not None else (),
+                   after.vehicle_time_s if after is not None and after.vehicle_time_s is not None
+                   else gcs.vehicle_time_s)
+    wall0 = time.monotonic()
+    texts: list[StatusText] = []
+    for event in watch.events:
+        say(event)
 
     def finish(completed: bool, reason: str = "") -> MissionFlight:
-        return MissionFlight(completed, tuple(reached), tuple(currents), (gcs.vehicle_time_s or t0) - t0,
+        reached = tuple(e for e in watch.events if isinstance(e, ItemReached))
+        currents = tuple(e for e in watch.events if isinstance(e, CurrentChanged))
+        return MissionFlight(completed, reached, currents, (gcs.vehicle_time_s or watch.t0) - watch.t0,
                              time.monotonic() - wall0, reason, tuple(texts))
 
-    while True:
-        for msg in gcs.poll(0.05):
-            kind = msg.get_type()
-            if kind == "MISSION_ITEM_REACHED":
-                tel = gcs.telemetry()
-                heading = math.degrees(to_euler(tel.q)[2]) if tel.q is not None else None
-                event = ItemReached(int(msg.seq), tel.vehicle_time_s, tel.position_ned_m, heading)
-                reached.append(event)
-                say(event)
-            elif kind == "MISSION_CURRENT" and (int(msg.seq), int(msg.mission_state)) != last:
-                last = (int(msg.seq), int(msg.mission_state))
-                change = CurrentChanged(last[0], last[1], gcs.vehicle_time_s)
-                currents.append(change)
-                say(change)
-                active_seen = active_seen or last[1] == MissionState.ACTIVE
-                if active_seen and last[1] == MissionState.COMPLETE:
-                    gcs.poll_for(REASON_WAIT_S)  # the STATUSTEXT that says so
-                    for text in gcs.take_statustexts():
-                        texts.append(text)
-                        say(text)
-                    return finish(True)
+    def texts_now() -> None:
         for text in gcs.take_statustexts():
             texts.append(text)
             say(text)
+
+    while True:
+        for msg in gcs.poll(0.05):
+            event = watch.take(msg)
+            if event is not None:
+                say(event)
+        if watch.complete:
+            gcs.poll_for(REASON_WAIT_S)  # the STATUSTEXT that says so
+            texts_now()
+            return finish(True)
+        texts_now()
         hb = gcs.telemetry().heartbeat
         if hb is not None and (hb.mode != Mode.AUTO or not hb.armed):
             why = f": {texts[-1].text}" if texts else ""
             return finish(False, f"the vehicle left the mission: {hb.mode_name}, "
                                  f"{'armed' if hb.armed else 'disarmed'}{why}")
-        if gcs.vehicle_time_s is not None and gcs.vehicle_time_s - t0 > timeout_s:
+        if gcs.vehicle_time_s is not None and gcs.vehicle_time_s - watch.t0 > timeout_s:
             return finish(False, f"not complete after {timeout_s:g} s of vehicle time")
+        if wall_timeout_s is not None and time.monotonic() - wall0 > wall_timeout_s:
+            return finish(False, f"not complete after {wall_timeout_s:g} s of wall time")
         gcs.check_fresh()
