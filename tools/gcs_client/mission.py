@@ -29,9 +29,12 @@ Start (:func:`start`), as ArduSub users do it: arm (ArduSub arms in a pilot or
 guided mode, not in AUTO), then MAV_CMD_MISSION_START (what QGroundControl's
 "Start Mission" sends; ArduSub answers it only when armed), or with
 ``by_mode`` DO_SET_MODE AUTO. Either way the heartbeat must then show AUTO,
-armed. :func:`follow` then reports each MISSION_ITEM_REACHED with where the
-vehicle was, until MISSION_CURRENT says the mission is complete, the vehicle
-leaves AUTO, or a vehicle-time limit passes.
+armed. A vehicle already in AUTO (its mission done, or another one uploaded
+since) is started again with MISSION_SET_CURRENT: there ArduSub takes
+MISSION_START and mode AUTO as the mode it is in, and does nothing.
+:func:`follow` then reports each MISSION_ITEM_REACHED with where the vehicle
+was, until MISSION_CURRENT says the mission is complete, the vehicle leaves
+AUTO, or a vehicle-time limit passes.
 """
 
 from __future__ import annotations
@@ -407,7 +410,13 @@ def start(gcs: GcsClient, first_seq: int = 0, *, arm: bool = True, by_mode: bool
             return done()
         if gcs.wait_state(lambda h: h.armed, timeout_s=confirm_s) is None:
             raise NoVehicleError(f"arm was accepted but no heartbeat showed the vehicle armed within {confirm_s:g} s")
-    if by_mode:
+    if gcs.telemetry().heartbeat.mode == Mode.AUTO:
+        # MISSION_START and mode AUTO do nothing in AUTO (ArduSub's set_mode to the mode it is in): the mission
+        # starts again from first_seq (item 1 for 0) as a ground station's "set current" starts it
+        how = "MISSION_SET_CURRENT (already in AUTO)"
+        watch.t0 = gcs.vehicle_time_s
+        set_current(gcs, first_seq)
+    elif by_mode:
         if first_seq > 0:
             set_current(gcs, first_seq)
         watch.t0 = gcs.vehicle_time_s
@@ -415,7 +424,7 @@ def start(gcs: GcsClient, first_seq: int = 0, *, arm: bool = True, by_mode: bool
     else:
         watch.t0 = gcs.vehicle_time_s
         acks.append((f"MISSION_START from item {first_seq}", gcs.command_long(Cmd.MISSION_START, (float(first_seq),))))
-    if not acks[-1][1].accepted:
+    if acks and not acks[-1][1].accepted:
         return done()
     deadline = time.monotonic() + confirm_s
     while time.monotonic() < deadline:
