@@ -20,9 +20,10 @@ What is left is the tracking law's error about its reference: the thrusters' 0.1
 open loop) against the carrot's acceleration steps of WPNAV_ACCEL (0.5 m/s^2), and the turns of the heading
 target (a 90 degree turn at each corner) coupling into the position loop. In process (test_auto_flight's
 mission, both laws) that error measured 0.014 m at most; the corridor is CORRIDOR_M = 0.05 m about the
-segments, over three times that, for the stack's sampled sim link and CAN (measured here: 0.008 m at most). The ascent of NAV_LAND is judged
-horizontally and to the surface only: the last centimetres up to SURFACE_DEPTH the vehicle cannot climb (its
-hull leaves the water and its buoyancy falls off), so "surfaced" is ArduSub's at_surface, SURFACED_DEPTH_M.
+segments, over three times that, for the stack's sampled sim link and CAN (measured here: 0.008 m at most).
+The ascent of NAV_LAND is judged horizontally and to the surface only: the last centimetres up to
+SURFACE_DEPTH the vehicle cannot climb (its hull leaves the water and its buoyancy falls off), so "surfaced"
+is ArduSub's at_surface, SURFACED_DEPTH_M.
 
 Times. Each MISSION_ITEM_REACHED is stamped with the vehicle time the ground station last heard (its
 LOCAL_POSITION_NED at 50 Hz wall): in lockstep at up to 20x that is within 0.4 s of simulation time of the
@@ -56,7 +57,7 @@ CORRIDOR_M = 0.05
 AT_POINT_M = 0.05  # at the end of a hold: the tracking error about a still carrot and 1e-7 deg of lat/lon (1 cm)
 SURFACED_DEPTH_M = 0.15  # ArduSub's at_surface: depth above SURFACE_DEPTH (-10 cm) - 5 cm
 HOLD_DRIFT_M = 0.05  # holding at the surface: the position loop's error about a still carrot
-YAW_TOL_DEG = 3.0  # the attitude loop about a heading followed as given (measured: within 0.1 deg)
+YAW_TOL_DEG = 3.0  # the attitude loop about a heading followed as given (measured: within 0.01 deg once turned)
 SPEED_REL_TOL = 0.05  # the median speed of a leg's middle half: the carrot's cruise, tracked to a few mm/s
 WPNAV_SPEED_MS = 0.54  # the Heavy's WPNAV_SPEED default (README parameter table)
 NEW_SPEED_MS = 0.25
