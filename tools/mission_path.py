@@ -63,17 +63,19 @@ def planned_path(mission: Mission, origin: GlobalOrigin, start_ned_m: Vec3, star
     mode = create_mode(Mode.AUTO, settings, MissionPlan(mission, origin, limits, settings=auto or AutoSettings()))
     if not isinstance(mode, AutoMode):
         return PlannedPath(np.zeros((0, 3)), (), False)
-    pose = Pose(tuple(start_ned_m), from_euler(0.0, 0.0, start_heading_rad), ZERO6)
+    start: Vec3 = (float(start_ned_m[0]), float(start_ned_m[1]), float(start_ned_m[2]))
+    pose = Pose(start, from_euler(0.0, 0.0, start_heading_rad), ZERO6)
     mode.enter(pose)
     nav = frozenset(it.seq for it in mission.items if is_nav_command(it.command))
-    points = [tuple(start_ned_m)]
+    points: list[Vec3] = [start]
     reached: list[tuple[int, Vec3]] = []
     still = 0.0
     for _ in range(int(max_s / STEP_S)):
         command = mode.update(ModeInput(STEP_S, pose))
-        x_t = tuple(command.setpoint.position.x_t)
+        x_t = command.setpoint.position.x_t
+        q_t = command.setpoint.attitude.q_t
         still = still + STEP_S if math.dist(x_t, points[-1]) < 1e-9 else 0.0
-        pose = Pose(x_t, command.setpoint.attitude.q_t, ZERO6)
+        pose = Pose(x_t, (q_t[0], q_t[1], q_t[2], q_t[3]), ZERO6)
         if still == 0.0:
             points.append(x_t)
         for event in mode.take_events():

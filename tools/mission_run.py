@@ -37,7 +37,7 @@ from protocols.ardusub import Frame, MsgId
 from protocols.mission import LOCATION_COMMANDS, MissionCmd
 from tools.gcs_client import mission as gm
 from tools.gcs_client.client import GcsClient
-from tools.gcs_client.reports import command_name
+from tools.gcs_client.reports import NoVehicleError, command_name
 from tools.mission_files import read_mission
 from uuv_autopilot.gnc.geo import GlobalOrigin, local_to_global
 from uuv_autopilot.gnc.vec import Vec3
@@ -64,10 +64,10 @@ def demo_mission(origin: GlobalOrigin, start_ned_m: Vec3, depth_m: float, *, leg
     """The demo mission of the module docstring around start_ned_m (north, east) at depth_m."""
     n0, e0, _ = start_ned_m
 
-    def at(seq: int, command: MissionCmd, north_m: float, east_m: float, depth: float, **params: float):
+    def at(seq: int, command: MissionCmd, north_m: float, east_m: float, depth: float, param1: float):
         lat, lon, _ = local_to_global(origin, n0 + north_m, e0 + east_m, 0.0)
-        return MissionItem(seq, int(Frame.GLOBAL_RELATIVE_ALT_INT), int(command), x=round(lat * 1e7),
-                           y=round(lon * 1e7), z=-depth, **params)
+        return MissionItem(seq, int(Frame.GLOBAL_RELATIVE_ALT_INT), int(command), param1=param1, x=round(lat * 1e7),
+                           y=round(lon * 1e7), z=-depth)
 
     deep = depth_m + dive_m
     return Mission((
@@ -133,7 +133,7 @@ def build(name: str, options: Sequence[str] = ()) -> MissionScenario:
 def describe_all() -> str:
     lines = []
     for name, factory in SCENARIOS.items():
-        lines.append(f"{name}: {inspect.getdoc(factory).splitlines()[0]}")
+        lines.append(f"{name}: {(inspect.getdoc(factory) or name).splitlines()[0]}")
         for key, p in inspect.signature(factory).parameters.items():
             default = "(the demo mission)" if p.default == "" else p.default
             lines.append(f"    {key} = {default}  (--option)")
@@ -198,9 +198,11 @@ def run(gcs: GcsClient, scenario: MissionScenario, *, depth_m: float = 3.0, arm:
         ack = gcs.set_message_interval(int(msg_id), TELEMETRY_HZ)
         if not ack.accepted:
             say(f"warning: {msg_id.name} at {TELEMETRY_HZ:g} Hz refused ({ack.result_name}): positions may lag")
-    tel = gcs.wait_telemetry()
+    position = gcs.wait_telemetry().position_ned_m
+    if position is None:
+        raise NoVehicleError("no LOCAL_POSITION_NED from the vehicle: the mission is built around where it is")
     origin = gm.global_origin(gcs)
-    flown = scenario.build(origin, tel.position_ned_m, depth_m)
+    flown = scenario.build(origin, position, depth_m)
     say(f"{scenario.name}: {scenario.description}; origin {origin.lat_deg:.7f} {origin.lon_deg:.7f}")
     for item in flown.items:
         say(f"  {gm.item_line(item)}")

@@ -51,7 +51,7 @@ from protocols.ardusub import Cmd, Frame, Mode, MsgId, Result
 from protocols.errors import UuvError
 from protocols.mission import DEG_E7, LOCAL_M_E4, LOCATION_COMMANDS, MissionResult, MissionState, MissionType
 from tools.gcs_client.client import REASON_WAIT_S, GcsClient
-from tools.gcs_client.reports import CommandAck, NoVehicleError, StatusText, Vec3, command_name
+from tools.gcs_client.reports import CommandAck, NoVehicleError, StatusText, Vec3, VehicleHeartbeat, command_name
 from uuv_autopilot.gnc.attitude import to_euler
 from uuv_autopilot.gnc.geo import GlobalOrigin
 from uuv_autopilot.mavlink_messages import Source
@@ -401,8 +401,7 @@ def start(gcs: GcsClient, first_seq: int = 0, *, arm: bool = True, by_mode: bool
     def done(running: bool = False) -> MissionStart:
         return MissionStart(how, tuple(acks), running, tuple(watch.events), watch.t0)
 
-    hb = gcs.telemetry().heartbeat
-    if not hb.armed:
+    if not _heartbeat(gcs).armed:
         if not arm:
             raise MissionRefused("start", None, "the vehicle is disarmed (and arming was not asked for)")
         acks.append(("arm", gcs.arm()))
@@ -410,7 +409,7 @@ def start(gcs: GcsClient, first_seq: int = 0, *, arm: bool = True, by_mode: bool
             return done()
         if gcs.wait_state(lambda h: h.armed, timeout_s=confirm_s) is None:
             raise NoVehicleError(f"arm was accepted but no heartbeat showed the vehicle armed within {confirm_s:g} s")
-    if gcs.telemetry().heartbeat.mode == Mode.AUTO:
+    if _heartbeat(gcs).mode == Mode.AUTO:
         # MISSION_START and mode AUTO do nothing in AUTO (ArduSub's set_mode to the mode it is in): the mission
         # starts again from first_seq (item 1 for 0) as a ground station's "set current" starts it
         how = "MISSION_SET_CURRENT (already in AUTO)"
@@ -430,10 +429,17 @@ def start(gcs: GcsClient, first_seq: int = 0, *, arm: bool = True, by_mode: bool
     while time.monotonic() < deadline:
         for msg in gcs.poll(0.05):
             watch.take(msg)
-        hb = gcs.telemetry().heartbeat
+        hb = _heartbeat(gcs)
         if hb.mode == Mode.AUTO and hb.armed:
             return done(True)
     return done()
+
+
+def _heartbeat(gcs: GcsClient) -> VehicleHeartbeat:
+    hb = gcs.telemetry().heartbeat
+    if hb is None:
+        raise NoVehicleError("no heartbeat from the vehicle yet: call wait_heartbeat() first")
+    return hb
 
 
 class _Watch:
@@ -441,7 +447,8 @@ class _Watch:
     MISSION_CURRENT when it changes; complete once COMPLETE follows an ACTIVE."""
 
     def __init__(self, gcs: GcsClient, events: tuple[FlightEvent, ...] = (), t0: float | None = None) -> None:
-        self.gcs, self.events, self.t0 = gcs, [], t0
+        self.gcs, self.t0 = gcs, t0
+        self.events: list[FlightEvent] = []
         self.active_seen = self.complete = False
         self.last: tuple[int, int] | None = None
         for event in events:
@@ -495,20 +502,19 @@ def follow(gcs: GcsClient, *, after: MissionStart | None = None, timeout_s: floa
     """Report the running mission until MISSION_CURRENT says COMPLETE, the vehicle leaves AUTO (or disarms),
     timeout_s of vehicle time or wall_timeout_s of wall time pass; after: the start, whose events come first.
     A COMPLETE counts only after ACTIVE was seen (an older one may still be on its way)."""
-    gcs.wait_telemetry()
+    now = gcs.wait_telemetry().vehicle_time_s or 0.0
     say = on_event or (lambda event: None)
-    watch = _Watch(gcs, after.events if after is not None else (),
-                   after.vehicle_time_s if after is not None and after.vehicle_time_s is not None
-                   else gcs.vehicle_time_s)
+    t0 = after.vehicle_time_s if after is not None and after.vehicle_time_s is not None else now
+    watch = _Watch(gcs, after.events if after is not None else (), t0)
     wall0 = time.monotonic()
     texts: list[StatusText] = []
-    for event in watch.events:
-        say(event)
+    for early in watch.events:
+        say(early)
 
     def finish(completed: bool, reason: str = "") -> MissionFlight:
         reached = tuple(e for e in watch.events if isinstance(e, ItemReached))
         currents = tuple(e for e in watch.events if isinstance(e, CurrentChanged))
-        return MissionFlight(completed, reached, currents, (gcs.vehicle_time_s or watch.t0) - watch.t0,
+        return MissionFlight(completed, reached, currents, (gcs.vehicle_time_s or t0) - t0,
                              time.monotonic() - wall0, reason, tuple(texts))
 
     def texts_now() -> None:
@@ -518,9 +524,9 @@ def follow(gcs: GcsClient, *, after: MissionStart | None = None, timeout_s: floa
 
     while True:
         for msg in gcs.poll(0.05):
-            event = watch.take(msg)
-            if event is not None:
-                say(event)
+            taken = watch.take(msg)
+            if taken is not None:
+                say(taken)
         if watch.complete:
             gcs.poll_for(REASON_WAIT_S)  # the STATUSTEXT that says so
             texts_now()
@@ -531,7 +537,8 @@ def follow(gcs: GcsClient, *, after: MissionStart | None = None, timeout_s: floa
             why = f": {texts[-1].text}" if texts else ""
             return finish(False, f"the vehicle left the mission: {hb.mode_name}, "
                                  f"{'armed' if hb.armed else 'disarmed'}{why}")
-        if gcs.vehicle_time_s is not None and gcs.vehicle_time_s - watch.t0 > timeout_s:
+        vt = gcs.vehicle_time_s
+        if vt is not None and vt - t0 > timeout_s:
             return finish(False, f"not complete after {timeout_s:g} s of vehicle time")
         if wall_timeout_s is not None and time.monotonic() - wall0 > wall_timeout_s:
             return finish(False, f"not complete after {wall_timeout_s:g} s of wall time")
