@@ -57,6 +57,7 @@ CORRIDOR_M = 0.05
 AT_POINT_M = 0.05  # at the end of a hold: the tracking error about a still carrot and 1e-7 deg of lat/lon (1 cm)
 SURFACED_DEPTH_M = 0.15  # ArduSub's at_surface: depth above SURFACE_DEPTH (-10 cm) - 5 cm
 HOLD_DRIFT_M = 0.05  # holding at the surface: the position loop's error about a still carrot
+THRUST_GROWTH_N = 2.0  # of all thrusters together over 10 s: the adaptation integrating a centimetre out
 YAW_TOL_DEG = 3.0  # the attitude loop about a heading followed as given (measured: within 0.01 deg once turned)
 SPEED_REL_TOL = 0.05  # the median speed of a leg's middle half: the carrot's cruise, tracked to a few mm/s
 WPNAV_SPEED_MS = 0.54  # the Heavy's WPNAV_SPEED default (README parameter table)
@@ -210,9 +211,13 @@ def test_at_the_end_the_vehicle_is_surfaced_holding_in_auto_and_says_so(flown):
     last = t >= t[-1] - 10.0
     assert float(np.max(p[last, 2])) < SURFACED_DEPTH_M
     assert float(np.max(np.linalg.norm(p[last, :2] - p[last][-1, :2], axis=1))) < HOLD_DRIFT_M
+    # and it holds there at a steady thrust: held at SURFACE_DEPTH, which it cannot reach, it grew 0.75 N/s
+    total = np.sum(np.abs(log.thrust_n), axis=1)
+    growth = float(total[-1] - total[np.argmax(last)])
+    assert abs(growth) < THRUST_GROWTH_N, f"thrust grew {growth:.2f} N over the last 10 s of the hold"
     assert end.heartbeat.mode == Mode.AUTO and end.heartbeat.armed
     texts = [s.text for s in flight.statustexts]
     assert "Mission complete, holding position" in texts
     assert all(f"Reached command #{seq}" in texts for seq in (1, 2, 5))  # ArduSub's words for a waypoint
     print(f"end: depth {p[-1, 2]:.3f} m, drift over the last 10 s "
-          f"{np.max(np.linalg.norm(p[last, :2] - p[last][-1, :2], axis=1)):.4f} m")
+          f"{np.max(np.linalg.norm(p[last, :2] - p[last][-1, :2], axis=1)):.4f} m, thrust {growth:+.2f} N")

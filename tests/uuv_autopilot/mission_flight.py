@@ -31,6 +31,7 @@ class Track:
     position_m: list[tuple[float, float, float]] = field(default_factory=list)
     heading_rad: list[float] = field(default_factory=list)
     target_m: list[tuple[float, float, float]] = field(default_factory=list)
+    force_down_n: list[float] = field(default_factory=list)  # the law's demanded Z (body down) force
 
 
 class Flight:
@@ -75,5 +76,6 @@ class Flight:
                 track.position_m.append(tuple(self.plant.state[0:3]))
                 track.heading_rad.append(heading(tuple(self.plant.state[3:7])))
                 track.target_m.append(tuple(command.setpoint.position.x_t))
+                track.force_down_n.append(out.tau_demanded[2])
             if until is not None and until():
                 return

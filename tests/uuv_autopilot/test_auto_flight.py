@@ -157,3 +157,21 @@ def test_a_condition_yaw_turn_stops_at_its_heading_without_overshoot():
     past = [math.degrees(math.remainder(math.radians(-90.0) - h, 2 * math.pi)) for h in track.heading_rad]
     assert max(past) < 1.0  # turning left to -90: beyond it is below -90 (measured 0.06)
     assert abs(past[-1]) < 1.0
+
+
+def test_after_surfacing_the_vehicle_holds_where_it_stopped_without_winding_up_its_thrust():
+    """NAV_LAND's carrot ends at SURFACE_DEPTH (10 cm above z = 0), which the Heavy, heavier than water, reaches
+    only partly out of it: held there at the end of the mission, the disturbance estimate wound up and the
+    demanded vertical force grew from 21 N to 69 N over the next 78 s. ArduSub holds the stopping point."""
+    flight = Flight({}, start_ned_m=(0.0, 0.0, 3.0))
+    mission = Mission(MISSION.items[:1] + (MissionItem(1, int(Frame.GLOBAL_RELATIVE_ALT_INT), int(C.NAV_LAND)),))
+    mode = create_mode(Mode.AUTO, flight.mode_settings,
+                       MissionPlan(mission, ORIGIN, flight.limits, settings=auto_settings(flight.params)))
+    mode.enter(flight.pose())
+    track = Track()
+    flight.fly(mode, 30.0, track, until=lambda: mode.state is MissionState.COMPLETE)
+    done = len(track.time_s)
+    flight.fly(mode, 60.0, track)
+    assert track.position_m[-1][2] < 0.15  # ArduSub's at_surface: above SURFACE_DEPTH - 5 cm
+    assert abs(track.force_down_n[-1]) < 15.0  # measured 8.5 N (a 1 cm residual integrating out)
+    assert max(math.dist(p, track.position_m[done]) for p in track.position_m[done:]) < 0.05

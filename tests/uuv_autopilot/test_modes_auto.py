@@ -96,8 +96,8 @@ def test_waypoints_are_flown_in_order_with_their_hold_then_the_vehicle_holds_at_
     assert v.reached() == [1, 2] and v.mode.state is MissionState.COMPLETE
     assert v.of(MissionFinished) == [MissionFinished(2)]
     assert "Mission complete, holding position" in v.texts() and "Reached command #2" in v.texts()
-    held = v.setpoint.position
-    assert held.x_t == pytest.approx((10.0, 5.0, 5.0)) and held.v_t == (0.0, 0.0, 0.0)
+    held = v.setpoint.position  # the stopping point of this vehicle, which is one period behind the carrot
+    assert held.x_t == pytest.approx((10.0, 5.0, 5.0), abs=1e-3) and held.v_t == (0.0, 0.0, 0.0)
 
 
 def test_a_waypoint_without_hold_or_radius_is_passed_when_the_carrot_arrives_not_waiting_for_the_vehicle():
@@ -264,7 +264,7 @@ def test_rtl_goes_straight_to_home_at_the_surface_and_do_set_home_moves_home():
     v.fly(60.0)
     assert v.of(HomeSet) == [HomeSet((4.0, 0.0, 0.0))]
     assert v.reached() == [1, 2, 3, 4]
-    assert v.pose.position_ned_m == pytest.approx((4.0, 0.0, -0.1))
+    assert v.pose.position_ned_m == pytest.approx((4.0, 0.0, -0.1), abs=5e-3)  # held where it stopped
 
 
 def test_nav_delay_holds_for_its_time():
@@ -320,7 +320,7 @@ def test_a_mission_uploaded_in_flight_takes_over_after_the_running_command():
     mode.replace_mission(Mission((MissionItem(0, 0, 16), local(1, C.NAV_WAYPOINT, 3.0, 0.0, 5.0),
                                   local(2, C.NAV_WAYPOINT, 3.0, 3.0, 5.0))))
     v.fly(30.0)
-    assert v.current() == [1, 2] and v.pose.position_ned_m == pytest.approx((3.0, 3.0, 5.0))
+    assert v.current() == [1, 2] and v.pose.position_ned_m == pytest.approx((3.0, 3.0, 5.0), abs=1e-3)
 
 
 def test_auto_starts_from_start_seq_when_resuming():
@@ -335,3 +335,14 @@ def test_every_started_item_is_announced_as_ardupilot_does():
     v.fly(0.1)
     assert v.texts()[:2] == ["Mission: 1 ChangeSpeed", "Mission: 2 LoitUnlim"]
     assert all(e.severity in (Severity.INFO, Severity.WARNING) for e in v.of(MissionText))
+
+
+def test_at_the_end_the_vehicle_holds_where_it_stops_at_the_acceleration_limit_not_above_surface_depth():
+    """ArduSub's auto_loiter_start: the stopping point of the vehicle, not the target it may not reach."""
+    moving = Pose((0.0, 0.0, 0.5), (1.0, 0.0, 0.0, 0.0), (1.0, 0.0, -2.0, 0.0, 0.0, 0.0))  # 1 m/s north, 2 m/s up
+    mode = auto(other(1, C.DO_CHANGE_SPEED, param2=0.8))  # no navigation item: the mission ends at entry
+    mode.enter(moving)
+    assert mode.state is MissionState.COMPLETE
+    held = mode.update(ModeInput(DT, moving)).setpoint.position.x_t
+    a, a_z = AUTO_SETTINGS.accel_mss, AUTO_SETTINGS.accel_z_mss
+    assert held == pytest.approx((1.0 / (2 * a), 0.0, -0.1)) and 0.5 - 4.0 / (2 * a_z) < -0.1  # clamped

@@ -29,7 +29,7 @@ AP_Mission runs them:
   know when it would be done;
 - every item done is an :class:`ItemReached` (MISSION_ITEM_REACHED), every
   navigation item started a :class:`CurrentItem` (MISSION_CURRENT);
-- after the last item the vehicle holds where the carrot is, heading held,
+- after the last item the vehicle holds at its stopping point, heading held,
   and says so (ArduSub's auto loiter at the end of a mission).
 
 The vehicle yaws along the path (the tangent of the leg; it keeps its heading
@@ -56,7 +56,7 @@ from dataclasses import dataclass, field
 
 from protocols.ardusub import Mode, Severity
 from protocols.mission import MissionCmd, MissionState, is_nav_command
-from uuv_autopilot.gnc.attitude import from_euler
+from uuv_autopilot.gnc.attitude import from_euler, rotate
 from uuv_autopilot.gnc.geo import GlobalOrigin
 from uuv_autopilot.mission.items import Mission, MissionItem, Skipped, nav_point
 from uuv_autopilot.mission.legs import HoldLeg, Leg, PathLimits, Vec3
@@ -189,7 +189,8 @@ class AutoMode(FlightMode):
 
     def enter(self, pose: Pose) -> None:
         self._leg: Leg = HoldLeg(tuple(pose.position_ned_m), self._path())
-        self._heading = heading(pose.q)  # measured, as of the last update
+        self._pose = pose  # measured, as of the last update
+        self._heading = heading(pose.q)
         self._yaw_t = self._heading
         self._yaw_rate = self._yaw_accel = 0.0
         self._yaw_override: ConditionYaw | None = None
@@ -239,7 +240,7 @@ class AutoMode(FlightMode):
         command = ModeCommand(target.setpoint())
         self._leg.advance(dt)
         if self._state is MissionState.ACTIVE:
-            pose = inputs.pose
+            pose = self._pose = inputs.pose
             self._heading = heading(pose.q)
             self._run(Situation(tuple(pose.position_ned_m), self._heading, dt))
             if self._nav is not None:
@@ -377,13 +378,24 @@ class AutoMode(FlightMode):
             self._do = None
 
     def _finish(self) -> None:
-        """End of the mission: hold where the carrot is, heading held (ArduSub's auto_loiter_start)."""
-        here = self._leg.carrot().position_m
-        self._leg = HoldLeg(here, self._path())
+        """End of the mission: hold at the vehicle's stopping point, heading held (ArduSub's auto_loiter_start).
+
+        Where the vehicle stops, not where the carrot is: after NAV_LAND the carrot is at SURFACE_DEPTH, which
+        a vehicle heavier than water reaches only partly out of it, and holding that target wound the
+        disturbance estimate up (the vertical force grew by 0.75 N every second of the hold).
+        """
+        self._leg = HoldLeg(self._stopping_point(), self._path())
         self._nav, self._do, self._yaw_override = None, None, None
         self._state = MissionState.COMPLETE
         self._say(Severity.INFO, "Mission complete, holding position")
         self._events.append(MissionFinished(self._current))
+
+    def _stopping_point(self) -> Vec3:
+        """Where the vehicle stops braking at WPNAV_ACCEL / _ACCEL_Z from its velocity, not above SURFACE_DEPTH."""
+        p, v = self._pose.position_ned_m, rotate(self._pose.q, self._pose.nu[0:3])
+        a = (self.plan.settings.accel_mss, self.plan.settings.accel_mss, self.plan.settings.accel_z_mss)
+        n, e, d = (p[i] + v[i] * abs(v[i]) / (2.0 * a[i]) for i in range(3))
+        return (n, e, max(d, self.settings.surface_depth_m))
 
     def _steer_yaw(self, path_heading: float | None, path_rate: float, dt_s: float) -> None:
         """psi_t toward CONDITION_YAW's heading, else along the path, else held."""
