@@ -264,7 +264,8 @@ def mode_settings(p: ParamSnapshot, max_wrench) -> ModeSettings:
         pilot_speed_down_ms=float(p.get("PILOT_SPEED_DN")) / 100.0,
         yaw_rate_rads=math.radians(float(p.get("UUV_REF_ATT_RATE"))),
         yaw_accel_rads2=math.radians(float(p.get("UUV_REF_ATT_ACC"))),
-        surface_depth_m=float(p.get("SURFACE_DEPTH")) / 100.0,
+        # ArduSub's reading is an altitude (negative below the water line); the NED depth is its negation
+        surface_depth_m=-float(p.get("SURFACE_DEPTH")) / 100.0,
         surface_speed_ms=float(p.get("WPNAV_SPEED_UP")) / 100.0,
         max_depth_m=float(p.get("UUV_MAX_DEPTH")),
     )

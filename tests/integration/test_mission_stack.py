@@ -21,9 +21,8 @@ open loop) against the carrot's acceleration steps of WPNAV_ACCEL (0.5 m/s^2), a
 target (a 90 degree turn at each corner) coupling into the position loop. In process (test_auto_flight's
 mission, both laws) that error measured 0.014 m at most; the corridor is CORRIDOR_M = 0.05 m about the
 segments, over three times that, for the stack's sampled sim link and CAN (measured here: 0.008 m at most).
-The ascent of NAV_LAND is judged horizontally and to the surface only: the last centimetres up to
-SURFACE_DEPTH the vehicle cannot climb (its hull leaves the water and its buoyancy falls off), so "surfaced"
-is ArduSub's at_surface, SURFACED_DEPTH_M.
+The ascent of NAV_LAND is judged horizontally and to the surface only: near the surface the hull leaves the
+water and its buoyancy falls off, so "surfaced" is ArduSub's at_surface, SURFACED_DEPTH_M.
 
 Times. Each MISSION_ITEM_REACHED is stamped with the vehicle time the ground station last heard (its
 LOCAL_POSITION_NED at 50 Hz wall): in lockstep at up to 20x that is within 0.4 s of simulation time of the
@@ -55,7 +54,7 @@ pytestmark = pytest.mark.slow
 ORIGIN = GlobalOrigin(DEFAULT_HOME.lat_deg, DEFAULT_HOME.lon_deg, DEFAULT_HOME.alt_m)
 CORRIDOR_M = 0.05
 AT_POINT_M = 0.05  # at the end of a hold: the tracking error about a still carrot and 1e-7 deg of lat/lon (1 cm)
-SURFACED_DEPTH_M = 0.15  # ArduSub's at_surface: depth above SURFACE_DEPTH (-10 cm) - 5 cm
+SURFACED_DEPTH_M = 0.15  # ArduSub's at_surface: shallower than SURFACE_DEPTH's 10 cm + 5 cm
 HOLD_DRIFT_M = 0.05  # holding at the surface: the position loop's error about a still carrot
 THRUST_GROWTH_N = 2.0  # of all thrusters together over 10 s: the adaptation integrating a centimetre out
 YAW_TOL_DEG = 3.0  # the attitude loop about a heading followed as given (measured: within 0.01 deg once turned)
@@ -211,7 +210,7 @@ def test_at_the_end_the_vehicle_is_surfaced_holding_in_auto_and_says_so(flown):
     last = t >= t[-1] - 10.0
     assert float(np.max(p[last, 2])) < SURFACED_DEPTH_M
     assert float(np.max(np.linalg.norm(p[last, :2] - p[last][-1, :2], axis=1))) < HOLD_DRIFT_M
-    # and it holds there at a steady thrust: held at SURFACE_DEPTH, which it cannot reach, it grew 0.75 N/s
+    # and it holds there at a steady thrust (held 10 cm above the water line, once, it grew 0.75 N/s)
     total = np.sum(np.abs(log.thrust_n), axis=1)
     growth = float(total[-1] - total[np.argmax(last)])
     assert abs(growth) < THRUST_GROWTH_N, f"thrust grew {growth:.2f} N over the last 10 s of the hold"

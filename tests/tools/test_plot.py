@@ -194,4 +194,4 @@ def test_planned_path_is_autos_carrot_with_each_navigation_item_where_it_is_reac
     assert path.complete and [seq for seq, _ in path.reached] == [1, 3, 4]
     east = path.points_m[:, 1]
     assert east.max() == pytest.approx(6.0, abs=0.01)  # round the circle of 2 m about (4, 4): out to east 6
-    assert path.points_m[-1][2] == pytest.approx(-0.1)  # NAV_LAND: up to SURFACE_DEPTH
+    assert path.points_m[-1][2] == pytest.approx(0.1)  # NAV_LAND: up to SURFACE_DEPTH (-10 cm: 10 cm deep)

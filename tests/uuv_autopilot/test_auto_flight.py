@@ -160,9 +160,10 @@ def test_a_condition_yaw_turn_stops_at_its_heading_without_overshoot():
 
 
 def test_after_surfacing_the_vehicle_holds_where_it_stopped_without_winding_up_its_thrust():
-    """NAV_LAND's carrot ends at SURFACE_DEPTH (10 cm above z = 0), which the Heavy, heavier than water, reaches
-    only partly out of it: held there at the end of the mission, the disturbance estimate wound up and the
-    demanded vertical force grew from 21 N to 69 N over the next 78 s. ArduSub holds the stopping point."""
+    """NAV_LAND's carrot ends at SURFACE_DEPTH; when that was read as 10 cm above z = 0, which the Heavy, heavier
+    than water, reaches only partly out of it, holding the carrot at the end of the mission wound the
+    disturbance estimate up (the demanded vertical force grew from 21 N to 69 N over 78 s). ArduSub holds the
+    stopping point, and reads SURFACE_DEPTH -10 cm as 10 cm deep."""
     flight = Flight({}, start_ned_m=(0.0, 0.0, 3.0))
     mission = Mission(MISSION.items[:1] + (MissionItem(1, int(Frame.GLOBAL_RELATIVE_ALT_INT), int(C.NAV_LAND)),))
     mode = create_mode(Mode.AUTO, flight.mode_settings,

@@ -88,7 +88,7 @@ class ModeSettings:
     pilot_speed_down_ms: float = 1.0  # PILOT_SPEED_DN (0 there = PILOT_SPEED_UP)
     yaw_rate_rads: float = math.radians(30.0)  # full yaw stick
     yaw_accel_rads2: float = math.radians(30.0)  # UUV_REF_ATT_ACC: AUTO's CONDITION_YAW turns start and stop at it
-    surface_depth_m: float = -0.1  # SURFACE_DEPTH
+    surface_depth_m: float = 0.1  # -SURFACE_DEPTH (NED depth of the surfaced vehicle)
     surface_speed_ms: float = 0.5  # WPNAV_SPEED_UP
     max_depth_m: float = 100.0  # UUV_MAX_DEPTH
 
