@@ -155,7 +155,8 @@ _ARDUSUB_DEFS = (
     _i("PILOT_SPEED_DN", _I16, 0, 0, 500, "cm/s", "Descent speed at zero pilot throttle; 0 uses PILOT_SPEED_UP"),
     _i("PILOT_ACCEL_Z", _I16, 100, 20, 500, "cm/s/s", "Vertical acceleration of pilot depth changes"),
     _f("SURFACE_DEPTH", -10.0, -100.0, 0.0, "cm",
-       "Depth reading at the surface, as ArduSub (an altitude: -10 = 10 cm deep); SURFACE mode target, shallowest target"),
+       "Depth reading at the surface, as ArduSub (an altitude: -10 = 10 cm deep); SURFACE mode target, "
+       "shallowest target"),
     _i("ARMING_CHECK", _I32, int(ArmingCheck.ALL), 0, 2**31 - 1, "",
        "Pre-arm checks bitmask: 1:All, 16:State estimate (sim link), 32:Parameters, 8192:System (ESCs)"),
     _i("SCHED_LOOP_RATE", _I16, 100, 10, 1000, "Hz", "Control loop rate"),
