@@ -469,6 +469,7 @@ class MsgId(enum.IntEnum):
     TIMESYNC = 111
     AUTOPILOT_VERSION = 148
     RADIO = 166
+    EKF_STATUS_REPORT = 193
     HOME_POSITION = 242
     MESSAGE_INTERVAL = 244
     NAMED_VALUE_FLOAT = 251
@@ -523,6 +524,7 @@ MESSAGE_GROUPS: dict[int, StreamGroup] = {
     MsgId.ESC_TELEMETRY_5_TO_8: StreamGroup.EXTRA1,
     MsgId.VFR_HUD: StreamGroup.EXTRA2,
     MsgId.SYSTEM_TIME: StreamGroup.EXTRA3,
+    MsgId.EKF_STATUS_REPORT: StreamGroup.EXTRA3,
 }
 
 # Streamed outside the SRn_ groups: default interval in seconds (0 = on request only).
@@ -576,6 +578,22 @@ class Sensor(enum.IntFlag):
     RC_RECEIVER = 65536
     GEOFENCE = 1048576
     AHRS = 2097152
+
+
+class EkfFlag(enum.IntFlag):
+    """EKF_STATUS_REPORT.flags (ESTIMATOR_STATUS_FLAGS) as ArduPilot's EKF sets them."""
+
+    ATTITUDE = 1
+    VELOCITY_HORIZ = 2
+    VELOCITY_VERT = 4
+    POS_HORIZ_REL = 8
+    POS_HORIZ_ABS = 16
+    POS_VERT_ABS = 32
+    POS_VERT_AGL = 64
+    CONST_POS_MODE = 128
+    PRED_POS_HORIZ_REL = 256
+    PRED_POS_HORIZ_ABS = 512
+    UNINITIALIZED = 1024
 
 
 # ArduSub's MAVLINK_SENSOR_PRESENT_DEFAULT plus the pilot input (MANUAL_CONTROL) as RC receiver.

@@ -93,3 +93,6 @@ class GpsSample:
     hdop: float
     vdop: float
     satellites: int
+
+
+SensorSample = ImuSample | MagSample | PressureSample | DvlSample | GpsSample

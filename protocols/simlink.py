@@ -2,10 +2,15 @@
 
 Contract
 ========
-- Transport: UDP, one MAVLink 2 ODOMETRY per datagram, from uuv-plant to the
-  autopilot's sim-link port (default 127.0.0.1:14560), never on the GCS link.
-  Sender identity: system 1, component MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY (197);
-  the decoder accepts any source.
+- Transport: UDP, from uuv-plant to the autopilot's sim-link port (default
+  127.0.0.1:14560), never on the GCS link. Each sim-link period is one batch of
+  MAVLink 2 messages: the period's sensor readings (protocols.simlink_sensors), in
+  the order they were taken, then its ODOMETRY, last; packed by :func:`batch` into
+  as few datagrams as MAX_DATAGRAM_BYTES allows (one, at the shipped rates), a
+  message never cut in two. ODOMETRY is the ground truth: marked MOCAP (an
+  external, truth-like source), from component
+  MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY (197), system 1; the decoder accepts any
+  source.
 - Fields:
 
   =====================  ===============================================  ======  ==========
@@ -39,9 +44,15 @@ Lockstep rules
 3. The plant applies that command at t_k, advances one sim-link period (several
    physics steps) to t_{k+1} and sends ODOMETRY(k+1); only then the esc.Status
    and NodeStatus due at t_{k+1}, so they are off the answer's critical path
-   (the autopilot likewise reads the bus after it has answered).
+   (the autopilot likewise reads the bus after it has answered). The batch
+   of ODOMETRY(k+1) carries the sensor readings of those physics steps (each
+   sensor at its own rate, stamped with its step's time, so the last IMU
+   reading is at t_{k+1}); the autopilot fuses them, in order, before the
+   tick they close.
 4. Until the first answer the plant holds t = 0 and re-sends ODOMETRY(0)
-   once a second (the autopilot may start later). After that, if no answer
+   once a second (the autopilot may start later), each time with the
+   readings at t = 0; the autopilot drops a reading that is not newer than
+   the last of its sensor, so it uses them once. After that, if no answer
    comes within the ESC command timeout in wall time, the plant reports it,
    zeroes the thrust and runs in real time, still sending ODOMETRY every
    period. A RawCommand received then ends the stall at the end of that
@@ -56,6 +67,7 @@ The same seed and the same autopilot give the same run, bit for bit.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -64,6 +76,8 @@ from protocols.errors import ProtocolError
 
 DEFAULT_SIM_HOST = "127.0.0.1"
 DEFAULT_SIM_PORT = 14560
+#: largest sim-link datagram the plant sends (loopback carries it unfragmented); receivers read this much
+MAX_DATAGRAM_BYTES = 8192
 PLANT_SYSTEM_ID = 1
 PLANT_COMPONENT_ID = mavlink.MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY
 FRAME_ID = mavlink.MAV_FRAME_LOCAL_NED
@@ -128,6 +142,26 @@ class OdometryEncoder:
         # pack() leaves the sequence alone (MAVLink.send would advance it)
         self._mav.seq = (self._mav.seq + 1) & 0xFF
         return data
+
+
+def batch(messages: Sequence[bytes], limit: int = MAX_DATAGRAM_BYTES) -> list[bytes]:
+    """Consecutive encoded messages joined into datagrams of at most limit bytes, in order.
+
+    Each element stays whole (a DVL reading's message pair is one element); one longer
+    than limit is refused (ValueError), since the receiver reads at most that much.
+    """
+    out: list[bytes] = []
+    current = bytearray()
+    for m in messages:
+        if len(m) > limit:
+            raise ValueError(f"a sim-link message of {len(m)} bytes does not fit a datagram of {limit}")
+        if len(current) + len(m) > limit:
+            out.append(bytes(current))
+            current = bytearray()
+        current += m
+    if current:
+        out.append(bytes(current))
+    return out
 
 
 def state_from_message(msg) -> SimState | None:

@@ -22,6 +22,8 @@ hPa (Pa / 100), temperature deg C, all float32; HIL_GPS lat/lon degE7, alt mm, v
 eph/epv DOP x 100; DISTANCE_SENSOR cm (uint16) and time_boot_ms = simulation ms; VISION_POSITION_DELTA
 m and us. time_usec is simulation time everywhere (``protocols.simlink.time_usec_from_s``).
 A DVL reading is one datagram: DISTANCE_SENSOR, then VISION_POSITION_DELTA of the same time.
+``SensorDecoder`` decodes the readings alone; ``SimLinkDecoder``, the autopilot's, the whole sim
+link (ODOMETRY and readings in the order sent, one bad message dropped alone).
 """
 
 from __future__ import annotations
@@ -33,8 +35,17 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from protocols.errors import ProtocolError
-from protocols.sensor_samples import DvlSample, DvlStatus, GpsFix, GpsSample, ImuSample, MagSample, PressureSample
-from protocols.simlink import PLANT_SYSTEM_ID, time_usec_from_s
+from protocols.sensor_samples import (
+    DvlSample,
+    DvlStatus,
+    GpsFix,
+    GpsSample,
+    ImuSample,
+    MagSample,
+    PressureSample,
+    SensorSample,
+)
+from protocols.simlink import PLANT_SYSTEM_ID, SimState, state_from_message, time_usec_from_s
 
 IMU_COMPONENT_ID = mavlink.MAV_COMP_ID_IMU
 GPS_COMPONENT_ID = mavlink.MAV_COMP_ID_GPS
@@ -231,26 +242,76 @@ class SensorDecoder:
         self._distance = None
         self.skipped = 0
 
-    def decode(self, data: bytes) -> list:
+    def messages(self, data: bytes) -> list:
+        """The parsed MAVLink messages of one datagram; corrupt bytes are skipped (counted)."""
         try:
-            messages = self._mav.parse_buffer(data) or []
+            parsed = self._mav.parse_buffer(data) or []
         except mavlink.MAVError as ex:
             raise ProtocolError(f"sim-link datagram could not be parsed as MAVLink 2: {ex}") from ex
-        out: list = []
-        for msg in messages:
-            kind = msg.get_type()
-            if kind == "HIL_SENSOR":
-                out += [s for s in samples_from_hil_sensor(msg) if s is not None]
-            elif kind == "HIL_GPS":
-                out.append(gps_from_hil_gps(msg))
-            elif kind == "DISTANCE_SENSOR" and msg.get_srcComponent() == DVL_COMPONENT_ID:
-                self._distance = msg
-            elif kind == "VISION_POSITION_DELTA":
-                if self._distance is None:
-                    raise ProtocolError(f"VISION_POSITION_DELTA at {msg.time_usec * 1e-6} s came without its "
-                                        "DISTANCE_SENSOR; expected the DVL's pair in one datagram")
-                out.append(dvl_from_messages(self._distance, msg))
-                self._distance = None
-            else:
+        good = [m for m in parsed if m.get_type() != "BAD_DATA"]
+        self.skipped += len(parsed) - len(good)
+        return good
+
+    def samples(self, msg) -> list[SensorSample] | None:
+        """The samples of one parsed message (none yet for a DVL's DISTANCE_SENSOR); None: not a sensor message."""
+        kind = msg.get_type()
+        if kind == "HIL_SENSOR":
+            return [s for s in samples_from_hil_sensor(msg) if s is not None]
+        if kind == "HIL_GPS":
+            return [gps_from_hil_gps(msg)]
+        if kind == "DISTANCE_SENSOR" and msg.get_srcComponent() == DVL_COMPONENT_ID:
+            self._distance = msg
+            return []
+        if kind == "VISION_POSITION_DELTA":
+            distance, self._distance = self._distance, None
+            if distance is None:
+                raise ProtocolError(f"VISION_POSITION_DELTA at {msg.time_usec * 1e-6} s came without its "
+                                    "DISTANCE_SENSOR; expected the DVL's pair in one datagram")
+            return [dvl_from_messages(distance, msg)]
+        return None
+
+    def decode(self, data: bytes) -> list[SensorSample]:
+        out: list[SensorSample] = []
+        for msg in self.messages(data):
+            got = self.samples(msg)
+            if got is None:
                 self.skipped += 1
+            else:
+                out += got
+        return out
+
+
+class SimLinkDecoder:
+    """The autopilot's view of the sim link: ODOMETRY states and sensor samples, in the order they were sent.
+
+    One parser for the whole stream. A message of ours that breaks its contract is
+    dropped alone, counted in ``rejected`` with its reason in ``last_error``: a bad
+    reading never costs the ODOMETRY (or the other readings) of its datagram.
+    """
+
+    def __init__(self) -> None:
+        self._sensors = SensorDecoder()
+        self.rejected = 0
+        self.last_error: str | None = None
+
+    @property
+    def skipped(self) -> int:
+        """Messages that were neither ODOMETRY nor a sensor's, and corrupt bytes."""
+        return self._sensors.skipped
+
+    def decode(self, data: bytes) -> list[SimState | SensorSample]:
+        """Everything in one datagram; ProtocolError only for a datagram that is not MAVLink 2 at all."""
+        out: list[SimState | SensorSample] = []
+        for msg in self._sensors.messages(data):
+            try:
+                state = state_from_message(msg)
+                got: list | None = [state] if state is not None else self._sensors.samples(msg)
+            except ProtocolError as ex:
+                self.rejected += 1
+                self.last_error = str(ex)
+                continue
+            if got is None:
+                self._sensors.skipped += 1
+            else:
+                out += got
         return out

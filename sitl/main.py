@@ -1,9 +1,12 @@
 """uuv-plant: the simulated vehicle as its own process.
 
 Thrusters are DroneCAN ESC nodes on a python-can bus (sitl.esc_node); the body is
-the plant of sitl.physics at its own physics rate; the state goes to the
-autopilot as ODOMETRY over UDP (protocols.simlink, whose docstring holds the
-lockstep rules). Two clocks:
+the plant of sitl.physics at its own physics rate; after every physics step the
+vehicle file's sensors read the motion, each at its own rate (sitl.sensor_link;
+``--no-sensors`` turns them off, ``--sensor-fault`` makes one misbehave), and
+every sim-link period their readings and then the ground-truth ODOMETRY go to
+the autopilot over UDP (protocols.simlink, whose docstring holds the lockstep
+rules). Two clocks:
 
 - ``--clock realtime``: one physics step per tick of an absolute-deadline clock;
   ODOMETRY every physics_rate/odometry_rate steps; overruns are reported.
@@ -43,7 +46,7 @@ from protocols.canbus import add_bus_arguments, bus_configs_from_args, open_bus
 from protocols.dronecan import ESC_COMMAND_TIMEOUT_S, ESC_STATUS_RATE_HZ
 from protocols.errors import ConfigError, UuvError
 from protocols.home import DEFAULT_HOME, home_argument
-from protocols.simlink import DEFAULT_SIM_HOST, DEFAULT_SIM_PORT, OdometryEncoder, SimState, time_usec_from_s
+from protocols.simlink import DEFAULT_SIM_HOST, DEFAULT_SIM_PORT, OdometryEncoder, SimState, batch, time_usec_from_s
 from sitl.bus_tap import BusTap, FrameDropFilter
 from sitl.clock import LockstepGate, LockstepPhase, RealTimeClock
 from sitl.esc_node import EscNodes, ThrusterState
@@ -56,11 +59,14 @@ from sitl.physics import (
     StateNoise,
     perturb_model,
 )
+from sitl.sensor_link import SensorStream
+from sitl.sensors import FaultKind, SensorFault, SensorId
 from sitl.simlink_sender import SimLinkSender, parse_endpoint
 from sitl.thrusters import ThrusterReading
 from sitl.truth_log import TruthLogHeader, TruthLogWriter
 from uuv_autopilot.gnc.attitude import from_euler
 from uuv_autopilot.vehicles import load_vehicle
+from uuv_autopilot.vehicles.sensors import located
 
 log = logging.getLogger("uuv-plant")
 
@@ -114,6 +120,7 @@ class PlantRunner:
         reset_counter: int,
         duration_s: float | None,
         max_speed: float | None = None,
+        sensors: SensorStream | None = None,
     ) -> None:
         self.plant = plant
         self.esc = esc
@@ -128,6 +135,8 @@ class PlantRunner:
         self.reset_counter = reset_counter
         self.duration_s = duration_s
         self.max_speed = max_speed
+        self.sensors = sensors
+        self._sent_readings: list[bytes] = []  # those of the last ODOMETRY, re-sent with it at t = 0
         self.encoder = OdometryEncoder()
         self.stop_requested = False
         self.stalled = False
@@ -140,14 +149,23 @@ class PlantRunner:
     def _done(self) -> bool:
         return self.stop_requested or (self.duration_s is not None and self.plant.time_s >= self.duration_s - 1e-12)
 
-    def send_odometry(self) -> None:
-        """ODOMETRY of the plant's (noisy) state now (lockstep rule 1)."""
+    def _step(self) -> None:
+        """One physics step, then the sensor readings due after it."""
+        self.plant.step()
+        if self.sensors is not None:
+            self.sensors.sample(self.plant)
+
+    def send_odometry(self, *, resend: bool = False) -> None:
+        """The period's batch (lockstep rule 1): the sensor readings since the last ODOMETRY (resend: those again),
+        then ODOMETRY of the plant's (noisy) state now."""
+        if not resend and self.sensors is not None:
+            self._sent_readings = self.sensors.take()
         s = self.noise.apply(self.plant.state)
-        self.sender.send(
-            self.encoder.encode(
-                SimState(time_usec_from_s(self.plant.time_s), s[0:3], s[3:7], s[7:10], s[10:13], self.reset_counter)
-            )
+        odometry = self.encoder.encode(
+            SimState(time_usec_from_s(self.plant.time_s), s[0:3], s[3:7], s[7:10], s[10:13], self.reset_counter)
         )
+        for datagram in batch([*self._sent_readings, odometry]):
+            self.sender.send(datagram)
 
     def _apply_commands(self, zero: bool) -> None:
         bank = self.plant.bank
@@ -176,7 +194,7 @@ class PlantRunner:
         """Apply the ESCs' commands and simulate one sim-link period (lockstep rule 3, up to the next ODOMETRY)."""
         self._apply_commands(zero=False)
         for _ in range(self.n):
-            self.plant.step()
+            self._step()
 
     def end_period(self) -> None:
         """After the period's ODOMETRY: the ESCs' Status and NodeStatus due now, one truth-log row."""
@@ -184,7 +202,9 @@ class PlantRunner:
         self._log_row()
 
     def start(self) -> None:
-        """The state at t = 0 published and logged (what both clocks do first)."""
+        """The readings at t = 0 taken, the state published and logged (what both clocks do first)."""
+        if self.sensors is not None:
+            self.sensors.sample(self.plant)
         self._publish()
         self._log_row()
 
@@ -207,7 +227,7 @@ class PlantRunner:
         while not self._done():
             self.esc.poll(plant.time_s)
             self._apply_commands(zero=until_answer)
-            plant.step()
+            self._step()
             self._publish()
             if plant.steps % self.n == 0:
                 self._log_row()
@@ -255,7 +275,7 @@ class PlantRunner:
                         if not waiting_reported:
                             log.info("lockstep: waiting for the autopilot to answer ODOMETRY at t = 0")
                             waiting_reported = True
-                        self.send_odometry()
+                        self.send_odometry(resend=True)
                         resend_at = now + FIRST_ANSWER_RESEND_S
                 elif gate.check(now):
                     self._stall()
@@ -349,6 +369,30 @@ def _failure(text: str) -> tuple[str, float]:
     return idx, time_s
 
 
+def _sensor_fault(text: str) -> SensorFault:
+    """SENSOR:KIND@T[-END][=V,...], e.g. dvl:dropout@30-60, imu:bias@10=0,0,0.2,0,0,0 (sitl.sensors.common)."""
+    sensors = ", ".join(s.value for s in SensorId)
+    kinds = ", ".join(k.value for k in FaultKind)
+    usage = (f"{text!r}: expected SENSOR:KIND@T[-END][=V,...], SENSOR one of {sensors}, KIND one of {kinds}, "
+             "e.g. dvl:dropout@30-60 or pressure:bias@10=500")
+    head, _, values = text.partition("=")
+    name, sep, rest = head.partition(":")
+    kind, at, times = rest.partition("@")
+    start, dash, end = times.partition("-")
+    try:
+        sensor, fault_kind = SensorId(name.strip().lower()), FaultKind(kind.strip().lower())
+        time_s, end_s = float(start), float(end) if dash else math.inf
+        value = tuple(float(v) for v in values.split(",")) if values else ()
+        if not (sep and at):
+            raise ValueError
+    except ValueError:
+        raise argparse.ArgumentTypeError(usage) from None
+    try:
+        return SensorFault(sensor, fault_kind, time_s, end_s, value)
+    except ValueError as ex:
+        raise argparse.ArgumentTypeError(f"{text!r}: {ex}") from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="uuv-plant",
@@ -368,7 +412,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime", help="time base (default realtime)")
     p.add_argument("--max-speed", type=_positive, metavar="FACTOR",
                    help="lockstep: run at most FACTOR times real time (default: as fast as the autopilot answers)")
-    p.add_argument("--seed", type=int, default=0, help="seed of model error, state noise and CAN loss (default 0)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of model error, state noise, CAN loss and sensor noise (default 0)")
     p.add_argument("--model-error", type=_fraction, default=0.0, metavar="FRACTION",
                    help="scale plant parameters by seeded random factors within +-FRACTION (e.g. 0.3)")
     p.add_argument("--current", type=float, nargs=3, default=(0.0, 0.0, 0.0), metavar=("N", "E", "D"),
@@ -379,6 +424,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="thruster IDX (index or name) fails at simulation time T s; repeatable")
     p.add_argument("--can-drop", type=_fraction, default=0.0, metavar="RATE",
                    help="fraction of received CAN frames the ESCs lose (seeded)")
+    p.add_argument("--no-sensors", action="store_true",
+                   help="send ODOMETRY only, no sensor readings (the vehicle file's [sensors] are off)")
+    p.add_argument("--sensor-fault", type=_sensor_fault, action="append", default=[], metavar="SENSOR:KIND@T",
+                   help="a sensor misbehaves from T (to END) s: SENSOR:KIND@T[-END][=V,...], SENSOR imu, magnetometer, "
+                   "pressure, dvl or gps, KIND dropout, frozen, stuck=V,... or bias=V,... (its reading vector: "
+                   "imu f_xyz,w_xyz; magnetometer uT xyz; pressure Pa; dvl v_xyz,altitude; gps x_ned,v_ned); "
+                   "repeatable")
     p.add_argument("--floor-depth", type=float, metavar="M", help="sea-floor depth (m, down); default: none")
     p.add_argument("--initial-depth", type=float, default=0.0, metavar="M",
                    help="start depth of the body origin (default 0)")
@@ -452,6 +504,17 @@ def _local_target(text: str | None, port: int | None) -> tuple[str, int]:
     return host, p
 
 
+def _describe_sensors(vehicle, args) -> str:
+    if args.no_sensors:
+        return "no sensors (ODOMETRY only)"
+    s = vehicle.sensors
+    floor = ("no floor: the DVL has no bottom lock" if args.floor_depth is None
+             else f"floor at {args.floor_depth:g} m")
+    faults = "".join(f", {f.sensor.value} {f.kind.value} from {f.time_s:g} s" for f in args.sensor_fault)
+    return (f"sensors: IMU {s.imu.rate_hz:g} Hz, magnetometer {s.magnetometer.rate_hz:g} Hz, pressure "
+            f"{s.pressure.rate_hz:g} Hz, DVL {s.dvl.rate_hz:g} Hz ({floor}), GPS {s.gps.rate_hz:g} Hz{faults}")
+
+
 def _log_path(args) -> str | None:
     if args.log and args.log_dir:
         raise ConfigError("give --log FILE or --log-dir DIR, not both")
@@ -477,7 +540,8 @@ class PlantSetup:
     """The simulated vehicle of one run: its (perturbed) parameters, faults, state noise, CAN loss, start state.
 
     uuv-plant builds it from its flags (:func:`plant_setup`); a campaign draws one per run (tools.campaign).
-    noise and drop carry their seeded generators, so a setup flies once.
+    noise and drop carry their seeded generators, so a setup flies once. sensor_seed None: no sensors
+    (ODOMETRY only, ``--no-sensors``).
     """
 
     params: PlantParameters
@@ -485,6 +549,8 @@ class PlantSetup:
     noise: StateNoise
     drop: FrameDropFilter | None
     initial_state: tuple[float, ...]
+    sensor_seed: int | None = None
+    sensor_faults: tuple[SensorFault, ...] = ()
 
 
 def plant_setup(args: argparse.Namespace, vehicle) -> PlantSetup:
@@ -504,7 +570,10 @@ def plant_setup(args: argparse.Namespace, vehicle) -> PlantSetup:
                            random.Random(f"{args.seed}:model-error"))
     noise = StateNoise(_noise(args.state_noise), random.Random(f"{args.seed}:state-noise"))
     drop = FrameDropFilter(args.can_drop, random.Random(f"{args.seed}:can-drop")) if args.can_drop else None
-    return PlantSetup(params, config, noise, drop, _initial_state(args))
+    if args.no_sensors and args.sensor_fault:
+        raise ConfigError("--sensor-fault needs the sensors: drop --no-sensors")
+    return PlantSetup(params, config, noise, drop, _initial_state(args),
+                      sensor_seed=None if args.no_sensors else args.seed, sensor_faults=tuple(args.sensor_fault))
 
 
 def plant_runner(vehicle, setup: PlantSetup, bus: can.BusABC, sender, *, steps_per_period: int, lockstep: bool,
@@ -530,15 +599,24 @@ def plant_runner(vehicle, setup: PlantSetup, bus: can.BusABC, sender, *, steps_p
         recorder=recorder,
         admit=tap,
     )
+    sensors = None
+    if setup.sensor_seed is not None:
+        try:
+            sensors = SensorStream(vehicle, plant, seed=setup.sensor_seed, faults=setup.sensor_faults)
+        except ValueError as ex:  # a fault's values that do not fit its sensor's reading vector
+            raise ConfigError(f"--sensor-fault: {ex}") from None
     return PlantRunner(
         plant=plant, esc=esc, readings=readings, tap=tap, gate=gate, sender=sender, noise=setup.noise, truth=truth,
         steps_per_period=steps_per_period, lockstep=lockstep, reset_counter=reset_counter,
-        duration_s=duration_s, max_speed=max_speed,
+        duration_s=duration_s, max_speed=max_speed, sensors=sensors,
     )
 
 
 def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
-    vehicle = load_vehicle(args.vehicle)
+    home = args.home
+    # the sensor site is home, as the autopilot's: GPS fixes and its global origin share one local frame
+    vehicle = located(load_vehicle(args.vehicle), latitude_deg=home.lat_deg, longitude_deg=home.lon_deg,
+                      altitude_m=home.alt_m)
     ratio = args.physics_rate / args.odometry_rate
     n = round(ratio)
     if n < 1 or abs(ratio - n) > 1e-9:
@@ -588,9 +666,10 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         signal.signal(signal.SIGTERM, stop)
         signal.signal(signal.SIGINT, stop)
         log.info(
-            "vehicle %s (%d thrusters), physics %g Hz, ODOMETRY %g Hz to %s:%d, CAN %s, clock %s, seed %d%s",
+            "vehicle %s (%d thrusters), physics %g Hz, ODOMETRY %g Hz to %s:%d, CAN %s, clock %s, seed %d, %s%s",
             vehicle.name, len(vehicle.thrusters), args.physics_rate, args.odometry_rate, target[0], target[1],
-            opened.config.describe(), args.clock, args.seed, f", log {log_path}" if log_path else "",
+            opened.config.describe(), args.clock, args.seed, _describe_sensors(vehicle, args),
+            f", log {log_path}" if log_path else "",
         )
         wall0 = time.monotonic()
         runner.run()
@@ -602,6 +681,8 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
             f", {runner.tap.protocol_errors} malformed RawCommands (last: {runner.tap.last_protocol_error})"
             if runner.tap.protocol_errors else "",
         )
+        if runner.sensors is not None:
+            log.info("%s", runner.sensors.describe())
     finally:
         if truth is not None:
             truth.close()

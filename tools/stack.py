@@ -34,6 +34,7 @@ Log folder (``StackConfig.log_dir``)::
 
     truth.csv            plant ground-truth log (truth-2.csv ... after a plant restart)
     controller.csv       autopilot controller log, one row per control period
+    nav.csv              autopilot navigation log: estimate, its sigmas and the truth, one row per tick
     autopilot.tlog       telemetry log of the GCS links (MAVProxy format)
     params.parm          the autopilot's parameter file (unless params_path is given)
     mission.txt          the autopilot's stored mission (unless mission_path is given)
@@ -162,6 +163,8 @@ class StackConfig:
     params: tuple[tuple[str, float], ...] = ()  # written into the parameter file before the autopilot starts
     controller_log: bool = True
     tlog: bool = True
+    nav_log: bool = True
+    state: str | None = None  # what the autopilot flies on (--state estimate|truth); None: its default
 
     def __post_init__(self) -> None:
         if self.clock not in ("lockstep", "realtime"):
@@ -365,6 +368,10 @@ class Stack:
         return self.log_dir / "controller.csv"
 
     @property
+    def nav_log_path(self) -> Path:
+        return self.log_dir / "nav.csv"
+
+    @property
     def tlog_path(self) -> Path:
         return self.log_dir / "autopilot.tlog"
 
@@ -411,6 +418,10 @@ class Stack:
             args += ["--tlog", str(self.tlog_path)]
         if c.controller_log:
             args += ["--log", str(self.controller_log_path)]
+        if c.nav_log:
+            args += ["--nav-log", str(self.nav_log_path)]
+        if c.state is not None:
+            args += ["--state", c.state]
         if c.record_can:
             args += ["--can-log", str(self.can_log_path)]
         return args + list(c.autopilot_args)
@@ -517,7 +528,8 @@ class Stack:
         else:
             missing = []
             if not tel.sensors_health & Sensor.AHRS:
-                missing.append("sim-link state not fresh (is the plant sending ODOMETRY?)")
+                missing.append("sim-link state not fresh (is the plant sending ODOMETRY? on the estimate: is the EKF "
+                               "aligned?)")
             if not tel.sensors_health & Sensor.MOTOR_OUTPUTS:
                 missing.append(f"not every ESC alive (is the CAN bus {self.config.bus.describe()} shared?)")
             why = "; ".join(missing)

@@ -75,6 +75,7 @@ class ArmingInputs:
     esc_alive: tuple[bool, ...]
     params_problem: str | None  # why the parameters cannot make a controller, None = fine
     arming_check: int  # ARMING_CHECK bitmask
+    ekf_problem: str | None = None  # flying on the estimate: why it is not one to arm on ('PreArm: ...')
 
 
 @dataclass(frozen=True)
@@ -166,6 +167,8 @@ def _checks_enabled(mask: int, bit: ArmingCheck) -> bool:
 def prearm_failure(a: ArmingInputs) -> str | None:
     """The first failed pre-arm check as 'PreArm: ...' (ArduPilot's wording), None if all pass."""
     if _checks_enabled(a.arming_check, ArmingCheck.INS):
+        if a.ekf_problem is not None:
+            return a.ekf_problem
         if a.state_age_s is None:
             return "PreArm: no sim-link state (is the plant running?)"
         if a.state_age_s > a.state_timeout_s:

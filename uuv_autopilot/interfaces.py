@@ -12,8 +12,10 @@ from collections.abc import Callable, Sequence
 from typing import Protocol
 
 from protocols.ardusub import Severity
+from protocols.sensor_samples import SensorSample
 from protocols.simlink import SimState
 from uuv_autopilot.escs import EscSnapshot
+from uuv_autopilot.estimation import StateEstimation
 from uuv_autopilot.gnc.controller import ControllerOutput, ControllerState
 from uuv_autopilot.mavlink_messages import Inbound, Source
 from uuv_autopilot.telemetry import TelemetryFrame
@@ -58,11 +60,11 @@ class GcsLinks(Protocol):
 
 
 class SimLink(Protocol):
-    """The sim link's receiving end (uuv_autopilot.sim_link.SimLinkReceiver)."""
+    """The sim link's receiving end (uuv_autopilot.sim_link.SimLinkReceiver): ODOMETRY and sensor samples."""
 
     def wait(self, timeout_s: float) -> bool: ...
 
-    def receive(self) -> list[SimState]: ...
+    def receive(self) -> list[SimState | SensorSample]: ...
 
 
 class ThrusterBus(Protocol):
@@ -105,6 +107,14 @@ class Clock(Protocol):
     def rate_hz(self) -> float: ...
 
     def work_done(self, seconds: float) -> None: ...
+
+
+class NavigationLog(Protocol):
+    """One row per control tick (uuv_autopilot.nav_log.NavLogWriter)."""
+
+    def write(self, truth: SimState, estimation: StateEstimation) -> None: ...
+
+    def close(self) -> None: ...
 
 
 class ControllerLog(Protocol):

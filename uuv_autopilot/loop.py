@@ -8,7 +8,8 @@ controller state, the last sim-link state and the link-health times. Its
 ==================  ===========  =========  ===============================================
 task                rate         budget us  what
 ==================  ===========  =========  ===============================================
-sim_link_input      control      200        newest ODOMETRY (real time; lockstep: the tick's)
+sim_link_input      control      200        newest ODOMETRY (real time; lockstep: the tick's), readings queued
+navigation          control      1000       readings fed to the estimator; the state flown (estimate or truth)
 mavlink_input       every pass   1000       GCS messages: commands, targets, missions, params, sticks
 mission             every pass   300        upload re-requests and timeouts, AUTO's events, MISSION_CURRENT
 failsafe            every pass   100        failsafe decisions (failsafe.py), applied
@@ -17,13 +18,16 @@ controller          control      1500       reference models + law + adaptation 
 send_thrust         control      300        one RawCommand (zeros when not controlling)
 can_poll            every pass   500        ESC Status / NodeStatus, own NodeStatus
 controller_log      control      200        one row of the controller log
+nav_log             control      200        one row of the navigation log (estimate beside truth)
 telemetry           50 Hz        2000       streams due on each link, PARAM_VALUE lists
 param_flush         1 Hz         20000      write changed parameters (atomic)
 status_line         1 Hz         300        one machine-readable status line (stderr)
 ==================  ===========  =========  ===============================================
 
 The control tasks of one tick hand each other a frozen :class:`Tick`: the
-sim-link input starts it with the pose of the tick, the mode adds its
+navigation task starts it with the pose of the tick (the estimate or the
+truth, ``uuv_autopilot.estimation``; the truth is kept beside it for the
+navigation log and the comparison), the mode adds its
 command, the controller its output and the reference it tracked; the
 thrust, the log and (until the next tick) the telemetry read it. What is
 reported is built from one frozen :class:`~uuv_autopilot.status.AutopilotSnapshot`
@@ -82,7 +86,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from protocols.ardusub import MAV_TYPE_GCS, Mode, MsgId, Result, Severity
-from protocols.simlink import SimState
+from protocols.simlink import SimState, time_usec_from_s
 from uuv_autopilot import status as st
 from uuv_autopilot import telemetry as tm
 from uuv_autopilot.clock import LockstepClock, LockstepEvent, WallClock
@@ -103,10 +107,11 @@ from uuv_autopilot.commands import (
     handle_command,
     handle_set_mode,
 )
+from uuv_autopilot.estimation import StateEstimation, StateSource
 from uuv_autopilot.failsafe import FailsafeDecision, FailsafeInputs, FailsafeMonitor
 from uuv_autopilot.gnc.controller import ControllerOutput, ControllerState
 from uuv_autopilot.gnc.geo import GlobalOrigin
-from uuv_autopilot.interfaces import ControllerLog, GcsLinks, IntervalScheduler, SimLink, ThrusterBus
+from uuv_autopilot.interfaces import ControllerLog, GcsLinks, IntervalScheduler, NavigationLog, SimLink, ThrusterBus
 from uuv_autopilot.mavlink_messages import (
     CommandInt,
     CommandLong,
@@ -215,6 +220,8 @@ class Autopilot:
         status_sink: Callable[[str], None] | None = None,
         missions: MissionService | None = None,
         origin: GlobalOrigin | None = None,
+        state_source: StateSource = StateSource.TRUTH,
+        nav_log: NavigationLog | None = None,
     ) -> None:
         self.vehicle_context = vehicle
         self.params = params
@@ -227,6 +234,7 @@ class Autopilot:
         self._unix = unix
         self._perf = perf
         self.controller_log = controller_log
+        self.nav_log = nav_log
         self.status_sink = status_sink
         self.boot_wall_s = wall()
 
@@ -252,8 +260,11 @@ class Autopilot:
         self.mode_entered_wall_s = self.boot_wall_s
         self.armed_wall_s: float | None = None
 
-        self.state: SimState | None = None
-        self.state_wall_s: float | None = None
+        self.estimation = StateEstimation(vehicle.vehicle, state_source)
+        self.truth: SimState | None = None  # the last ODOMETRY: the plant's ground truth
+        self.truth_wall_s: float | None = None
+        self.state: SimState | None = None  # what the controller flies on: the estimate or the truth
+        self.state_wall_s: float | None = None  # when it was last fresh
         self._tick_state: SimState | None = None
         self.tick = IDLE
         self.pilot = PilotInput()
@@ -280,6 +291,7 @@ class Autopilot:
         self.tasks: tuple[Task, ...] = (
             #    task               rate          budget_us  what
             Task("sim_link_input", CONTROL, 200, self._sim_link_input),
+            Task("navigation", CONTROL, 1000, self._navigation),
             Task("mavlink_input", EVERY_PASS, 1000, self._mavlink_input),
             Task("mission", EVERY_PASS, 300, self._mission),
             Task("failsafe", EVERY_PASS, 100, self._failsafe),
@@ -288,6 +300,7 @@ class Autopilot:
             Task("send_thrust", CONTROL, 300, self._send_thrust),
             Task("can_poll", EVERY_PASS, 500, self._can_poll),
             Task("controller_log", CONTROL, 200, self._log_row),
+            Task("nav_log", CONTROL, 200, self._nav_log_row),
             Task("telemetry", TELEMETRY_HZ, 2000, self._telemetry),
             Task("param_flush", 1.0, 20000, self._param_flush),
             Task("status_line", 1.0, 300, self._status_line),
@@ -319,13 +332,17 @@ class Autopilot:
             if not self.sim.wait(IDLE_WAKE_S):
                 self._pass(control=False)
                 return
-            states = self.sim.receive()
-            if not states:
+            items = self.sim.receive()
+            ticked = False
+            for item in items:
+                if isinstance(item, SimState):
+                    self._tick_state = item
+                    self._pass(control=True)
+                    ticked = True
+                else:  # a reading: the estimator takes it at the tick of the ODOMETRY that follows it
+                    self.estimation.add(item)
+            if not ticked:
                 self._pass(control=False)
-                return
-            for state in states:
-                self._tick_state = state
-                self._pass(control=True)
         else:
             self.clock.wait_next()
             self._pass(control=True)
@@ -420,6 +437,8 @@ class Autopilot:
             log.exception("could not close the CAN link")
         if self.controller_log is not None:
             self.controller_log.close()
+        if self.nav_log is not None:
+            self.nav_log.close()
         try:
             self.params.flush()
         except Exception:
@@ -541,10 +560,11 @@ class Autopilot:
 
     def _sim_link_input(self) -> None:
         now = self._wall()
+        previous, self.tick = self.tick, IDLE
         if isinstance(self.clock, LockstepClock):
             state = self._tick_state
             event = self.clock.observe(state.time_usec, state.reset_counter)
-            self._take_state(state, now, restarted=event is LockstepEvent.RESTART)
+            self._take_truth(state, now, restarted=event is LockstepEvent.RESTART)
             period = self.clock.period_s
             if event is LockstepEvent.TICK:
                 self.vehicle_time_s += period
@@ -553,28 +573,49 @@ class Autopilot:
                     self._rebuild_controller(period)
             if event is LockstepEvent.REPEAT:
                 # answered with the last RawCommand: what was computed for this time stands
-                self.tick = Tick(self.pose(), output=self.tick.output, reference=self.tick.reference, repeat=True)
-                return
+                self.tick = Tick(self.pose(), output=previous.output, reference=previous.reference, repeat=True)
         else:
             newest, restarted = None, False
-            for state in self.sim.receive():
-                before = newest if newest is not None else self.state
-                if before is not None and (state.reset_counter != before.reset_counter
-                                           or state.time_usec < before.time_usec):
+            for item in self.sim.receive():
+                if not isinstance(item, SimState):
+                    self.estimation.add(item)
+                    continue
+                before = newest if newest is not None else self.truth
+                if before is not None and (item.reset_counter != before.reset_counter
+                                           or item.time_usec < before.time_usec):
                     restarted = True
-                newest = state
+                    self.estimation.discard_pending()  # readings of the plant that went away
+                newest = item
             if newest is not None:
-                self._take_state(newest, now, restarted=restarted)
-        self.tick = Tick(self.pose())
+                self._take_truth(newest, now, restarted=restarted)
 
-    def _take_state(self, state: SimState, now_wall: float, *, restarted: bool) -> None:
+    def _take_truth(self, state: SimState, now_wall: float, *, restarted: bool) -> None:
         if restarted:
             self.text(Severity.WARNING, "Sim link: plant restarted")
             self._disarm("Disarmed: plant restarted")
             self._mode_entered = False
             self.cstate = self.controller.reset_adaptation(self.cstate)
-        self.state = state
-        self.state_wall_s = now_wall
+            self.estimation.reset()
+        self.truth = state
+        self.truth_wall_s = now_wall
+
+    def _navigation(self) -> None:
+        """The tick's readings into the estimator; the state flown (uuv_autopilot.estimation) and the tick's pose."""
+        est = self.estimation
+        before = est.time_s
+        est.update()
+        if est.source is StateSource.TRUTH:
+            self.state, self.state_wall_s = self.truth, self.truth_wall_s
+        elif (s := est.estimate()) is not None and est.time_s > before:
+            counter = 0 if self.truth is None else self.truth.reset_counter
+            self.state = SimState(time_usec_from_s(s.time_s), s.position_ned_m, s.q, s.velocity_body_ms,
+                                  s.rates_body_rads, counter)
+            self.state_wall_s = self._wall()
+        announcement = est.health_text()
+        if announcement is not None:
+            self.text(*announcement)
+        if not self.tick.repeat:
+            self.tick = Tick(self.pose())
 
     def _mavlink_input(self) -> None:
         now = self._wall()
@@ -622,6 +663,7 @@ class Autopilot:
                 esc_alive=self._esc_alive(now),
                 params_problem=self.params_problem,
                 arming_check=self.settings.arming_check,
+                ekf_problem=self.estimation.prearm_problem(),
             ),
             pose=pose,
             limits=self.settings.limits,
@@ -838,6 +880,10 @@ class Autopilot:
         self.cstate = self.controller.coast(self.cstate)
         self.rawcommands_sent += 1
 
+    def _nav_log_row(self) -> None:
+        if self.nav_log is not None and not self.tick.repeat and self.truth is not None:
+            self.nav_log.write(self.truth, self.estimation)
+
     def _log_row(self) -> None:
         tick = self.tick
         if self.controller_log is None or tick.output is None or tick.repeat or tick.pose is None:
@@ -889,6 +935,7 @@ class Autopilot:
             uid=AUTOPILOT_UID_BASE + self.settings.sysid,
             rawcommands_sent=self.rawcommands_sent,
             errors=self.errors,
+            ekf=self.estimation.status,
         )
 
     def _telemetry(self) -> None:

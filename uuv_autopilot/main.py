@@ -1,7 +1,8 @@
 """uuv-autopilot: the MAVLink autopilot process (console script).
 
 Opens the GCS links (MAVLink 2 over UDP, default udpout:127.0.0.1:14550), the
-sim-link socket (ODOMETRY in, default UDP 127.0.0.1:14560), the CAN bus
+sim-link socket (sensor readings and the ground-truth ODOMETRY in, default UDP
+127.0.0.1:14560; ``--state`` chooses which the controller flies on), the CAN bus
 (python-can: flags, python-can's configuration, else vcan0, else
 udp_multicast on the interface-local group), loads the vehicle file and the
 parameter file, and runs :class:`uuv_autopilot.loop.Autopilot` until SIGINT or
@@ -36,6 +37,7 @@ from protocols.simlink import DEFAULT_SIM_PORT
 from uuv_autopilot.can_link import CanLink
 from uuv_autopilot.clock import LockstepClock, WallClock
 from uuv_autopilot.controller_log import ControllerLogWriter
+from uuv_autopilot.estimation import StateSource
 from uuv_autopilot.gcs_link import DEFAULT_GCS_LINK, LinkSpec, Signing
 from uuv_autopilot.gnc.geo import GlobalOrigin
 from uuv_autopilot.gnc.regressor import ALL_GROUPS
@@ -43,14 +45,17 @@ from uuv_autopilot.loop import Autopilot
 from uuv_autopilot.mavlink_gcs import GroundStation
 from uuv_autopilot.mission.store import MissionStore
 from uuv_autopilot.missions import MissionService
+from uuv_autopilot.nav_log import NavLogWriter
 from uuv_autopilot.params import MAX_GCS_LINKS, ParamStore
 from uuv_autopilot.settings import VehicleContext, param_defs_for
 from uuv_autopilot.sim_link import SimLinkReceiver
 from uuv_autopilot.vehicles import load_vehicle
+from uuv_autopilot.vehicles.sensors import located
 
 log = logging.getLogger("uuv-autopilot")
 
 MAX_RATE_HZ = 1000.0
+DEFAULT_STATE = StateSource.TRUTH
 
 
 def _state_dir() -> Path:
@@ -99,7 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gcs", action="append", metavar="udpout:HOST:PORT|udpin:HOST:PORT",
                    help=f"a ground-station link; repeat for more (default {DEFAULT_GCS_LINK})")
     p.add_argument("--sim-port", type=_port, default=DEFAULT_SIM_PORT,
-                   help="UDP port ODOMETRY arrives on (default %(default)s)")
+                   help="UDP port the sim link (sensor readings, ODOMETRY) arrives on (default %(default)s)")
     p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime",
                    help="realtime: wall-clock deadlines; lockstep: one tick per ODOMETRY (default realtime)")
     p.add_argument("--rate", type=_rate, metavar="HZ",
@@ -113,6 +118,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key file (32 bytes or 64 hex digits)")
     p.add_argument("--tlog", metavar="FILE", help="telemetry log of the GCS links (MAVProxy .tlog)")
     p.add_argument("--log", metavar="FILE", help="controller log, one CSV row per control period")
+    p.add_argument("--state", choices=[s.value for s in StateSource], default=DEFAULT_STATE.value,
+                   help="what the controller flies on: the estimate from the sim link's sensor readings (error-state "
+                   "EKF) or the plant's ground truth (ODOMETRY); the other is kept for comparison "
+                   "(default %(default)s)")
+    p.add_argument("--nav-log", metavar="FILE",
+                   help="navigation log: estimate, its standard deviations and the truth, one CSV row per tick")
     add_bus_arguments(p)
     p.add_argument("--node-id", type=int, default=AUTOPILOT_NODE_ID, help="DroneCAN node id (default %(default)s)")
     p.add_argument("--sysid", type=int, help="MAVLink system id for this run (overrides SYSID_THISMAV, not saved)")
@@ -146,19 +157,23 @@ def can_link(bus, vehicle, params: ParamStore, *, node_id: int = AUTOPILOT_NODE_
                    node_id=node_id, status_timeout_s=status_timeout, recorder=recorder)
 
 
-def controller_log(path, vehicle, clock: str, rate_hz: float) -> ControllerLogWriter:
+def controller_log(path, vehicle, clock: str, rate_hz: float, *, state: str = "truth") -> ControllerLogWriter:
     """The controller log of --log: every parameter of every group (UUV_ADAPT_GROUPS may change mid-run)."""
     return ControllerLogWriter(
         path,
         n_thrusters=len(vehicle.thrusters),
         theta_names=tuple(n for g in ALL_GROUPS for n in g.parameter_names),
         extra=("mode", "armed"),
-        metadata={"vehicle": vehicle.name, "clock": clock, "rate_hz": f"{rate_hz:g}", "source": "uuv-autopilot"},
+        metadata={"vehicle": vehicle.name, "clock": clock, "rate_hz": f"{rate_hz:g}", "state": state,
+                  "source": "uuv-autopilot"},
     )
 
 
 def run(args: argparse.Namespace) -> int:
-    vehicle = load_vehicle(args.vehicle)
+    home = args.home
+    # the sensor site is home, as the plant's: GPS fixes and the global origin share one local frame
+    vehicle = located(load_vehicle(args.vehicle), latitude_deg=home.lat_deg, longitude_deg=home.lon_deg,
+                      altitude_m=home.alt_m)
     context = VehicleContext.of(vehicle)
     params_path = Path(args.params) if args.params else default_params_path(vehicle.name)
     try:
@@ -198,9 +213,17 @@ def run(args: argparse.Namespace) -> int:
             vehicle=context, params=params, gcs=gcs, sim=sim, can=can, clock=clock, rate_hz=rate,
             status_sink=lambda line: print(line, file=sys.stderr, flush=True), missions=missions,
             origin=GlobalOrigin(args.home.lat_deg, args.home.lon_deg, args.home.alt_m),
+            state_source=StateSource(args.state),
         )
         if args.log:
-            autopilot.controller_log = controller_log(args.log, vehicle, args.clock, rate)
+            autopilot.controller_log = controller_log(args.log, vehicle, args.clock, rate, state=args.state)
+        if args.nav_log:
+            try:
+                autopilot.nav_log = NavLogWriter(args.nav_log, metadata={
+                    "vehicle": vehicle.name, "clock": args.clock, "rate_hz": f"{rate:g}", "state": args.state,
+                    "source": "uuv-autopilot"})
+            except OSError as ex:
+                raise ConfigError(f"cannot write the navigation log {args.nav_log}: {ex.strerror or ex}") from ex
 
         def stop(signum, frame):
             autopilot.stop_requested = True
@@ -208,9 +231,9 @@ def run(args: argparse.Namespace) -> int:
         signal.signal(signal.SIGINT, stop)
         signal.signal(signal.SIGTERM, stop)
         log.info(
-            "vehicle %s, %s clock at %g Hz, GCS %s, sim link UDP %d, CAN %s, params %s, mission %s (%d items), "
-            "home %s",
-            vehicle.name, args.clock, rate, ", ".join(str(s) for s in specs), args.sim_port,
+            "vehicle %s, %s clock at %g Hz, flying on the %s, GCS %s, sim link UDP %d, CAN %s, params %s, "
+            "mission %s (%d items), home %s",
+            vehicle.name, args.clock, rate, args.state, ", ".join(str(s) for s in specs), args.sim_port,
             bus.config.describe(), params_path, mission_path, max(0, missions.mission.count - 1), args.home.flag(),
         )
         autopilot.run()

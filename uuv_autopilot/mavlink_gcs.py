@@ -53,6 +53,7 @@ from uuv_autopilot.telemetry import (
     encode_attitude_quaternion,
     encode_attitude_target,
     encode_autopilot_version,
+    encode_ekf_status_report,
     encode_esc_telemetry,
     encode_global_position_int,
     encode_gps_global_origin,
@@ -98,6 +99,8 @@ def _encode(msg_id: int, mav: Any, f: TelemetryFrame) -> list[Any]:
         if f.origin is None or f.home_ned_m is None:
             return []
         return [encode_home_position(mav, f.origin, f.home_ned_m, f.unix_time_s)]
+    if msg_id == MsgId.EKF_STATUS_REPORT:
+        return [encode_ekf_status_report(mav, f.ekf)] if f.ekf is not None else []
     if msg_id == MsgId.MISSION_CURRENT:
         return [encode_mission_current(mav, f.mission_current)] if f.mission_current is not None else []
     if msg_id in (MsgId.POSITION_TARGET_LOCAL_NED, MsgId.ATTITUDE_TARGET):

@@ -23,11 +23,9 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from protocols.sensor_samples import DvlSample, GpsFix, GpsSample, ImuSample, MagSample, PressureSample
+from protocols.sensor_samples import DvlSample, GpsFix, GpsSample, ImuSample, MagSample, PressureSample, SensorSample
 from uuv_autopilot.gnc.estimator import EkfStatus, EstimatorConfig, Fusion, NavigationFilter, NavigationSolution
 from uuv_autopilot.gnc.geo import GlobalOrigin, global_to_local
-
-Sample = ImuSample | MagSample | PressureSample | DvlSample | GpsSample
 
 
 def estimator_config(vehicle, **changes) -> EstimatorConfig:
@@ -79,7 +77,7 @@ class Navigator:
     def reset(self) -> None:
         self.filter.reset()
 
-    def feed(self, sample: Sample) -> Fusion | None:
+    def feed(self, sample: SensorSample) -> Fusion | None:
         """Give the filter one sample; the outcome of an aid's update (None for an IMU sample or no measurement)."""
         f = self.filter
         if isinstance(sample, ImuSample):

@@ -14,12 +14,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from protocols.ardusub import Mode
+from protocols.ardusub import EkfFlag, Mode
 from protocols.dronecan_messages import INT14_MAX
 from uuv_autopilot import telemetry as tm
 from uuv_autopilot.escs import EscSnapshot
 from uuv_autopilot.failsafe import Failsafe, FailsafeDecision
 from uuv_autopilot.gnc.controller import ControllerOutput, ControllerState
+from uuv_autopilot.gnc.estimator import Aid, EkfHealth, EkfStatus
 from uuv_autopilot.gnc.geo import GlobalOrigin
 from uuv_autopilot.gnc.vec import Vec3
 from uuv_autopilot.mission.protocol import CurrentOut
@@ -66,6 +67,7 @@ class AutopilotSnapshot:
     uid: int
     rawcommands_sent: int
     errors: int
+    ekf: EkfStatus | None = None  # the estimator's, None before its first reading
 
 
 def status(s: AutopilotSnapshot) -> tm.StatusSnapshot:
@@ -111,6 +113,28 @@ def named_values(s: AutopilotSnapshot) -> tuple[tuple[str, float], ...]:
     return tuple(values)
 
 
+def ekf_report(e: EkfStatus) -> tm.EkfReport:
+    """EKF_STATUS_REPORT of the estimator's status, with ArduPilot's flag meanings.
+
+    Attitude, and relative and absolute position (the local frame is anchored at home and
+    re-anchored by GPS at the surface), while aligned and not UNUSABLE; velocity while the DVL
+    is fused (dead reckoning without it); vertical position while depth is fused.
+    """
+    if e.health is EkfHealth.INITIALISING:
+        flags = EkfFlag.UNINITIALIZED
+    elif e.health is EkfHealth.UNUSABLE:
+        flags = EkfFlag(0)
+    else:
+        flags = (EkfFlag.ATTITUDE | EkfFlag.POS_HORIZ_REL | EkfFlag.POS_HORIZ_ABS | EkfFlag.PRED_POS_HORIZ_REL
+                 | EkfFlag.PRED_POS_HORIZ_ABS)
+        if Aid.DVL not in e.missing:
+            flags |= EkfFlag.VELOCITY_HORIZ | EkfFlag.VELOCITY_VERT
+        if Aid.DEPTH not in e.missing:
+            flags |= EkfFlag.POS_VERT_ABS
+    return tm.EkfReport(int(flags), e.velocity_variance, e.pos_horiz_variance, e.pos_vert_variance,
+                        e.compass_variance)
+
+
 def _esc_telemetry(e: EscSnapshot) -> tm.EscTelemetry | None:
     if e.last_status_s is None:
         return None
@@ -139,6 +163,7 @@ def telemetry_frame(s: AutopilotSnapshot) -> TelemetryFrame:
         home_alt_m=s.home_alt_m,
         mission_current=s.mission_current,
         uid=s.uid,
+        ekf=None if s.ekf is None else ekf_report(s.ekf),
     )
 
 
@@ -157,5 +182,5 @@ def status_line(s: AutopilotSnapshot) -> str:
         f"att_err_deg={att:.3f} loop_hz={s.clock.rate_hz:.1f} overruns={s.clock.overruns} "
         f"work_us={s.clock.work_mean_s * 1e6:.0f} rawcommands={s.rawcommands_sent} "
         f"errors={s.errors} failsafes={active or '-'} "
-        f"mission={s.mission_current.seq}/{s.mission_current.total}"
+        f"mission={s.mission_current.seq}/{s.mission_current.total} ekf={'-' if s.ekf is None else s.ekf.health.value}"
     )

@@ -112,6 +112,17 @@ class EscTelemetry:
 
 
 @dataclass(frozen=True)
+class EkfReport:
+    """EKF_STATUS_REPORT: ArduPilot's flags and test ratios (1: on the innovation gate)."""
+
+    flags: int
+    velocity_variance: float
+    pos_horiz_variance: float
+    pos_vert_variance: float
+    compass_variance: float
+
+
+@dataclass(frozen=True)
 class TelemetryFrame:
     """Everything telemetry may report at one moment; None = not known now (message skipped)."""
 
@@ -128,6 +139,7 @@ class TelemetryFrame:
     home_alt_m: float | None = None
     mission_current: CurrentOut | None = None
     uid: int = 0
+    ekf: EkfReport | None = None  # None: the estimator has had no readings
 
 
 def _boot_ms(time_s: float) -> int:
@@ -226,6 +238,11 @@ def encode_global_position_int(
         _clamp_int(vd * 100.0, -32768, 32767),
         _heading_cdeg(v.q),
     )
+
+
+def encode_ekf_status_report(mav: Any, e: EkfReport) -> Any:
+    return mav.ekf_status_report_encode(int(e.flags), e.velocity_variance, e.pos_horiz_variance,
+                                        e.pos_vert_variance, e.compass_variance, 0.0, 0.0)
 
 
 def encode_vfr_hud(mav: Any, v: VehicleSnapshot, status: StatusSnapshot, origin: GlobalOrigin | None) -> Any:

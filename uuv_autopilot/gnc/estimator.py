@@ -152,6 +152,7 @@ class EstimatorConfig:
     alignment_s: float = 2.0
     alignment_accel_tolerance_ms2: float = 0.3
     alignment_rate_limit_rads: float = 0.05
+    alignment_heave_ms2: float = 0.05
     initial_position_sigma_m: float = 1.0
     initial_velocity_sigma_ms: float = 0.02
     initial_accel_bias_sigma_ms2: float = 0.02
@@ -178,7 +179,8 @@ class EstimatorConfig:
             if not (math.isfinite(x) and x > 0.0):
                 raise ValueError(f"estimator setting {f} must be a finite number > 0, got {x!r}")
         for f in ("gyro_noise_density_rads_rthz", "gyro_bias_walk_rads_rts", "accel_noise_density_ms2_rthz",
-                  "accel_bias_walk_ms2_rts", "depth_drift_m_rts", "initial_accel_bias_sigma_ms2", "surface_margin_m"):
+                  "accel_bias_walk_ms2_rts", "depth_drift_m_rts", "initial_accel_bias_sigma_ms2", "surface_margin_m",
+                  "alignment_heave_ms2"):
             x = getattr(self, f)
             if not (math.isfinite(x) and x >= 0.0):
                 raise ValueError(f"estimator setting {f} must be a finite number >= 0, got {x!r}")
@@ -516,7 +518,9 @@ class NavigationFilter:
         t_align = n_imu / c.imu_rate_hz
         s_ab = c.initial_accel_bias_sigma_ms2
         # |f| = g - a_k + |a_h|^2 / 2g: the noise of the mean, and the horizontal bias's second order
-        s_vert = math.hypot(c.accel_noise_density_ms2_rthz / math.sqrt(t_align), s_ab * s_ab / g)
+        s_noise = math.hypot(c.accel_noise_density_ms2_rthz / math.sqrt(t_align), s_ab * s_ab / g)
+        # and the mean heave acceleration the window may hide (a vehicle still settling), taken for bias
+        s_vert = math.hypot(s_noise, c.alignment_heave_ms2)
         sigma_ab_ned = np.diag([s_ab * s_ab, s_ab * s_ab, s_vert * s_vert])
         sigma_ab = rot.T @ sigma_ab_ned @ rot
         # phi = R dtheta: tilt (w_y/g, -w_x/g) from w = R da_b; heading from the tilt through the dip
@@ -527,7 +531,7 @@ class NavigationFilter:
         s_eps2 = c.initial_heading_sigma_rad ** 2 + (c.mag_sigma_ut / c.horizontal_field_ut) ** 2 / max(self._n_mag, 1)
         k = rot.T @ np.array([0.0, 0.0, 1.0])
         # and the tilt the averaged accelerometer noise leaves, about the horizontal axes
-        s_tilt = s_vert / g
+        s_tilt = s_noise / g
         horizontal = np.eye(3) - np.outer(k, k)
         P[_TH, _TH] = A @ sigma_ab @ A.T + s_eps2 * np.outer(k, k) + s_tilt * s_tilt * horizontal
         P[_TH, _AB] = A @ sigma_ab

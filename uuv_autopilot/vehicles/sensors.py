@@ -66,7 +66,7 @@ Water density and gravity come from ``[hydrostatics]``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from typing import Any, Protocol
 
 from uuv_autopilot.gnc.attitude import IDENTITY, from_rotation_matrix, rotation_matrix
@@ -198,6 +198,19 @@ class SensorSuite:
     pressure: PressureConfig = field(default_factory=PressureConfig)
     dvl: DvlConfig = field(default_factory=DvlConfig)
     gps: GpsConfig = field(default_factory=GpsConfig)
+
+
+def located(vehicle, *, latitude_deg: float, longitude_deg: float, altitude_m: float):
+    """The vehicle with its sensor site moved to a home location (``--home``), its earth field kept.
+
+    Both processes start from the same home (the local NED origin): the plant's GPS fixes and the
+    autopilot's conversion of them then share it with the autopilot's global origin, so GPS_RAW_INT
+    and GLOBAL_POSITION_INT agree. The declination, inclination and intensity stay the file's: the
+    field is not recomputed for the new place.
+    """
+    site = replace(vehicle.sensors.site, latitude_deg=latitude_deg, longitude_deg=longitude_deg,
+                   altitude_m=altitude_m)
+    return replace(vehicle, sensors=replace(vehicle.sensors, site=site))
 
 
 class FieldParser(Protocol):
