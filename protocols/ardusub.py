@@ -383,7 +383,7 @@ class ArmingCheck(enum.IntFlag):
     """ARMING_CHECK bits; positions follow ArduPilot where the meaning matches."""
 
     ALL = 1
-    INS = 16  # state estimate: fresh ODOMETRY from the sim link
+    INS = 16  # state estimate: fresh sim-link state; on --state estimate, the EKF aligned and usable
     PARAMETERS = 32
     SYSTEM = 8192  # every ESC alive
 

@@ -190,3 +190,40 @@ def test_random_bytes_are_skipped_or_refused_never_crash(data):
         SensorDecoder().decode(data)
     except ProtocolError:
         pass
+
+
+def test_the_sim_link_decoder_gives_states_and_readings_in_the_order_sent():
+    from protocols.simlink import batch
+    from protocols.simlink_sensors import SimLinkDecoder
+
+    enc, odo = SensorEncoder(RANGE), OdometryEncoder()
+    # values float32 carries exactly
+    state = SimState(12_347_500, (1.0, 2.0, 3.0), (1.0, 0.0, 0.0, 0.0), (0.5, 0.0, 0.0), (0.0, 0.0, 0.25), 4)
+    period = [enc.hil_sensor(imu=IMU, mag=MAG), enc.dvl(LOCK), enc.hil_gps(FIX), enc.hil_sensor(pressure=PRESSURE),
+              odo.encode(state)]
+    (datagram,) = batch(period)
+    out = SimLinkDecoder().decode(datagram)
+    assert [type(x) for x in out] == [ImuSample, MagSample, DvlSample, GpsSample, PressureSample, SimState]
+    assert out[-1] == state and out[0].time_s == IMU.time_s and np.allclose(out[0].accel_ms2, IMU.accel_ms2)
+
+
+def test_a_reading_that_breaks_the_contract_is_dropped_alone_and_the_odometry_beside_it_survives():
+    from protocols.simlink_sensors import SimLinkDecoder
+
+    enc = SensorEncoder(RANGE)
+    bad = mavlink.MAVLink_hil_sensor_message(int(T * 1e6), math.nan, 0.0, -9.8, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                                              0.0, 0.0, 0.0, 0b111111, 0).pack(mavlink.MAVLink(None))
+    state = SimState(1, (0.0, 0.0, 1.0), (1.0, 0.0, 0.0, 0.0), (0.0,) * 3, (0.0,) * 3)
+    dec = SimLinkDecoder()
+    out = dec.decode(bad + enc.hil_sensor(mag=MAG) + OdometryEncoder().encode(state))
+    assert [type(x) for x in out] == [MagSample, SimState] and out[1] == state
+    assert dec.rejected == 1 and "non-finite" in dec.last_error
+
+
+def test_the_sim_link_decoder_skips_messages_that_are_neither_and_refuses_nothing_else():
+    from protocols.simlink_sensors import SimLinkDecoder
+
+    hb = mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3).pack(mavlink.MAVLink(None))
+    dec = SimLinkDecoder()
+    assert dec.decode(hb + b"\x00\xfe garbage") == []
+    assert dec.skipped >= 2 and dec.rejected == 0

@@ -141,3 +141,15 @@ def test_endpoints_parse_with_defaults_and_say_what_is_wrong():
         parse_endpoint("127.0.0.1:abc")
     with pytest.raises(ValueError, match="outside"):
         parse_endpoint("70000")
+
+
+def test_batch_packs_whole_messages_in_order_into_datagrams_within_the_limit():
+    from protocols.simlink import batch
+
+    messages = [bytes([i]) * n for i, n in enumerate((300, 500, 200, 900, 150))]
+    out = batch(messages, limit=1000)
+    assert b"".join(out) == b"".join(messages)
+    assert [len(d) for d in out] == [1000, 900, 150]  # a message never cut: 150 does not join the 900
+    assert batch([], limit=1000) == []
+    with pytest.raises(ValueError, match="does not fit"):
+        batch([b"x" * 1001], limit=1000)
