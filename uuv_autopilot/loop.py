@@ -563,6 +563,8 @@ class Autopilot:
         previous, self.tick = self.tick, IDLE
         if isinstance(self.clock, LockstepClock):
             state = self._tick_state
+            if state is None:  # iterate() sets it before every control pass
+                return
             event = self.clock.observe(state.time_usec, state.reset_counter)
             self._take_truth(state, now, restarted=event is LockstepEvent.RESTART)
             period = self.clock.period_s

@@ -92,13 +92,13 @@ class NavLogWriter:
         status = estimation.status
         health = -1 if status is None else HEALTH_CODES[status.health]
         missing = 0 if status is None else sum(MISSING_BITS[a] for a in status.missing)
+        sol = estimation.solution()
         error = estimation.error(truth.position_ned_m, truth.q)
-        if error is None:
+        if sol is None or error is None:
             estimate = _NAN_ESTIMATE
             errors = (math.nan, math.nan)
         else:
             s = estimation.navigator.filter.state()
-            sol = estimation.solution()
             estimate = ((sol.time_s,) + sol.position_ned_m + tuple(sol.q) + sol.velocity_body_ms
                         + sol.rates_body_rads + s.accel_bias_ms2 + s.gyro_bias_rads + tuple(s.sigma))
             errors = (error.position_m, math.degrees(error.attitude_rad))

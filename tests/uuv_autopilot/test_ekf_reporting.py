@@ -1,9 +1,5 @@
 """What the autopilot says of its estimator: the pre-arm check, EKF_STATUS_REPORT's flags and its encoding."""
 
-import os
-
-os.environ.setdefault("MAVLINK20", "1")
-
 import dataclasses
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
