@@ -12,7 +12,9 @@ pause of this shared machine does not move it. Sections (``--only NAME``):
   udp_multicast (CLOCK_MONOTONIC is shared by the processes of one host).
 - stack: the whole stack (uuv-plant + uuv-autopilot, tools.stack) in lockstep,
   armed in GUIDED holding a pose: simulated seconds per wall second at 100 Hz
-  and 400 Hz control.
+  and 400 Hz control (the plant's sensors on, the controller on the truth,
+  the EKF in the shadow); at 100 Hz also without sensors (ODOMETRY only) and
+  flying on the estimate, in the same run.
 - realtime: the whole stack in real time at 100 Hz and 400 Hz, with the
   machine otherwise idle and with a busy-loop process competing for a core:
   the achieved rate and the error of each control period against the
@@ -23,9 +25,11 @@ pause of this shared machine does not move it. Sections (``--only NAME``):
   values change (paper vehicle at rest in GUIDED: zero thrust, so the first
   tick that acts on the target changes them); with the rate of machine stalls
   a probe process saw meanwhile, and the p99 of the targets no stall overlapped.
-- loop: one whole autopilot loop iteration (tools.autopilot_bench), and the
-  work per control tick the autopilot reports itself (LOOP_US) in a running
-  stack at 100 Hz and 400 Hz.
+- loop: one whole autopilot loop iteration (tools.autopilot_bench), without
+  and with the sensor readings of the period (decoding them and the navigation
+  task feeding the EKF), the navigation task's own time per tick, and the work
+  per control tick the autopilot reports itself (LOOP_US) in a running stack
+  at 100 Hz and 400 Hz.
 - mission: mission upload time for 100 and 1000 items against the running
   stack in real time, by a pymavlink script and by MAVProxy's ``wp load``
   (tools.mission_bench).
@@ -255,7 +259,8 @@ def _multicast_latency_us(group, samples, open_bus, BusConfig) -> tuple[float, f
 class _StackSession:
     """A whole stack for a benchmark: armed in GUIDED holding a pose, with a ground station and a bus listener."""
 
-    def __init__(self, *, clock: str, rate_hz: float, vehicle: str = "bluerov2_heavy", listen: bool = False) -> None:
+    def __init__(self, *, clock: str, rate_hz: float, vehicle: str = "bluerov2_heavy", listen: bool = False,
+                 plant_args: tuple[str, ...] = (), state: str | None = None) -> None:
         import tempfile
         from pathlib import Path
 
@@ -266,7 +271,7 @@ class _StackSession:
         self.bus_choice = BusChoice.parse("udp_multicast")
         self.stack = Stack(StackConfig(log_dir=Path(self._tmp.name), vehicle=vehicle, clock=clock, rate_hz=rate_hz,
                                        bus=self.bus_choice, gcs_links=(f"udpout:127.0.0.1:{self.gcs_port}",),
-                                       plant_args=("--initial-depth", "2")))
+                                       plant_args=("--initial-depth", "2", *plant_args), state=state))
         self.listen = listen
         self.gcs = None
         self.bus = None
@@ -347,18 +352,26 @@ def _rates() -> tuple[float, ...]:
     return (100.0,) if QUICK else (100.0, 400.0)
 
 
+def _lockstep_speed(rate: float, **session) -> float:
+    with _StackSession(clock="lockstep", rate_hz=rate, **session) as s:
+        s.serve(1.0)
+        speeds = []
+        for _ in range(_windows()):
+            s0, w0 = s.sim_time(), time.monotonic()
+            s.serve(1.0 if QUICK else 3.0)
+            speeds.append((s.sim_time() - s0) / (time.monotonic() - w0))
+    return statistics.median(speeds)
+
+
 def stack_figures() -> list[Figure]:
     out = []
     for rate in _rates():
-        with _StackSession(clock="lockstep", rate_hz=rate) as session:
-            session.serve(1.0)
-            speeds = []
-            for _ in range(_windows()):
-                s0, w0 = session.sim_time(), time.monotonic()
-                session.serve(1.0 if QUICK else 3.0)
-                speeds.append((session.sim_time() - s0) / (time.monotonic() - w0))
         out.append(Figure("stack", f"lockstep whole stack, {rate:.0f} Hz control, armed GUIDED hold (BlueROV2 Heavy)",
-                          statistics.median(speeds), "sim s/wall s", ">= 20 at 100 Hz" if rate == 100.0 else ""))
+                          _lockstep_speed(rate), "sim s/wall s", ">= 20 at 100 Hz" if rate == 100.0 else ""))
+    out.append(Figure("stack", "  the same at 100 Hz, ODOMETRY only (plant --no-sensors, no EKF)",
+                      _lockstep_speed(100.0, plant_args=("--no-sensors",)), "sim s/wall s"))
+    out.append(Figure("stack", "  the same at 100 Hz, flying the estimate (--state estimate, floor at 20 m)",
+                      _lockstep_speed(100.0, plant_args=("--floor-depth", "20"), state="estimate"), "sim s/wall s"))
     return out
 
 
@@ -507,6 +520,12 @@ def autopilot_figures() -> list[Figure]:
         label = "adaptive" if adaptive else "model-based"
         out.append(Figure("loop", f"autopilot loop iteration, armed GUIDED, {label} (tools.autopilot_bench) p50",
                           statistics.median(costs), "us"))
+    runs = [loop_iteration_cost(sensors=True, iterations=200 if QUICK else 2000) for _ in range(1 if QUICK else 3)]
+    out.append(Figure("loop", "  adaptive, with the period's sensor readings (decoded, fed to the EKF) p50",
+                      statistics.median(r["p50_us"] for r in runs), "us"))
+    out.append(Figure("loop", "  of which the navigation task (4 IMU propagations + aids at their rates) p50",
+                      statistics.median(r["nav_p50_us"] for r in runs), "us"))
+    out.append(Figure("loop", "  the navigation task p99", statistics.median(r["nav_p99_us"] for r in runs), "us"))
     for rate in () if QUICK else _rates():  # --quick: the stack sections start stacks already
         values = []
         with _StackSession(clock="realtime", rate_hz=rate) as session:
