@@ -24,14 +24,17 @@ pytestmark = pytest.mark.slow
 FLOOR = ("--floor-depth", "20")  # the DVL needs a floor within its 50 m range for bottom lock
 TARGET = (2.0, 0.0, 3.0)
 YAW_RAD = math.radians(90.0)  # uuv-gcs goto 2 0 3 --yaw 90
-# On the truth the end-to-end test holds 3 cm and 2 deg at the end; on the estimate the vehicle sits where the
-# estimate says, so the estimate's own error adds to it. This test bounds that error (below), hence:
-ESTIMATE_POSITION_RMS_M = 0.05  # DVL-aided dead reckoning over a 40 s flight: centimetres
-ESTIMATE_POSITION_MAX_M = 0.10
-ESTIMATE_ATTITUDE_RMS_DEG = 1.0  # gravity and the compass: tenths of a degree
-ESTIMATE_ATTITUDE_MAX_DEG = 2.0
-FINAL_POSITION_TOL_M = 0.03 + ESTIMATE_POSITION_MAX_M
-FINAL_ATTITUDE_TOL_DEG = 2.0 + ESTIMATE_ATTITUDE_MAX_DEG
+# The vehicle starts at the surface, as in the README. While its GPS antenna is out of the water (until it has
+# sunk 0.3 m) a fix may come, and with 2 m of GPS noise it moves the horizontal estimate off the true start by
+# up to metres: the estimator's own sigma says by how much. So the horizontal error is judged against that sigma,
+# and its drift once submerged, where only the DVL and the IMU carry it, against centimetres.
+HORIZONTAL_SIGMAS = 3.0
+HORIZONTAL_DRIFT_M = 0.08  # DVL-aided dead reckoning over 40 s: its velocity noise integrates to 1-2 cm an axis
+VERTICAL_M = 0.05  # the pressure sensor: 2 mm of noise
+ATTITUDE_RMS_DEG = 1.0  # gravity and the compass: tenths of a degree
+ATTITUDE_MAX_DEG = 2.0
+REACHED_M = 0.03  # the estimate at the target, as the end-to-end test holds the truth on the truth
+REACHED_DEG = 2.0 + ATTITUDE_MAX_DEG  # the truth's attitude: 2 deg on the truth, plus the estimate's error
 
 
 def test_goto_flown_on_the_estimate_reaches_the_target_and_the_estimate_stays_near_the_truth(tmp_path, record_property):
@@ -43,26 +46,36 @@ def test_goto_flown_on_the_estimate_reaches_the_target_and_the_estimate_stays_ne
         truth = f.truth()
         texts = f.texts()
     nav = read_nav_log(f.stack.nav_log_path)  # complete once the autopilot has stopped (it closes its logs)
-    final_position = float(np.linalg.norm(truth.position_ned_m[-1] - np.asarray(TARGET)))
-    final_attitude = float(attitude_errors_deg(from_euler(0.0, 0.0, YAW_RAD), truth.q[-1:])[0])
     flown = nav["time_s"] >= t0
-    aligned = nav["health"] >= 1
-    pos, att = nav["err_pos_m"][flown], nav["err_att_deg"][flown]
+    err = {a: (nav[f"est_{a}_m"] - nav[f"true_{a}_m"])[flown] for a in "ned"}
+    horizontal = np.hypot(err["n"], err["e"])
+    sigma_h = np.hypot(nav["sd_pn_m"], nav["sd_pe_m"])[flown]
+    # once the antenna is under water (the body 0.5 m down) no fix comes: the error only drifts from there
+    first = int(np.argmax(nav["true_d_m"][flown] > 0.5))
+    drift = np.hypot(err["n"][first:] - err["n"][first], err["e"][first:] - err["e"][first])
+    att = nav["err_att_deg"][flown]
+    est_final = np.array([nav["est_n_m"][-1], nav["est_e_m"][-1], nav["est_d_m"][-1]])
     measured = {
-        "final_position_m": final_position, "final_attitude_deg": final_attitude,
-        "estimate_position_rms_m": float(np.sqrt(np.mean(pos ** 2))), "estimate_position_max_m": float(pos.max()),
-        "estimate_attitude_rms_deg": float(np.sqrt(np.mean(att ** 2))), "estimate_attitude_max_deg": float(att.max()),
-        "health_after_alignment": sorted(set(nav["health"][aligned].tolist())), "texts": texts,
+        "estimate_reached_m": float(np.linalg.norm(est_final - np.asarray(TARGET))),
+        "truth_final_m": float(np.linalg.norm(truth.position_ned_m[-1] - np.asarray(TARGET))),
+        "truth_final_attitude_deg": float(attitude_errors_deg(from_euler(0.0, 0.0, YAW_RAD), truth.q[-1:])[0]),
+        "horizontal_error_m": (float(horizontal.min()), float(horizontal.max())),
+        "horizontal_sigmas_max": float((horizontal / sigma_h).max()), "horizontal_drift_m": float(drift.max()),
+        "vertical_error_max_m": float(np.abs(err["d"]).max()),
+        "position_error_rms_m": float(np.sqrt(np.mean(nav["err_pos_m"][flown] ** 2))),
+        "attitude_error_rms_deg": float(np.sqrt(np.mean(att ** 2))), "attitude_error_max_deg": float(att.max()),
+        "texts": texts,
     }
     record_property("measured", measured)
     assert np.all(nav["flying_estimate"] == 1.0), measured
     assert np.all(nav["health"][flown] == 1.0), measured  # healthy the whole flight: depth, DVL, heading fused
-    assert measured["estimate_position_rms_m"] <= ESTIMATE_POSITION_RMS_M, measured
-    assert measured["estimate_position_max_m"] <= ESTIMATE_POSITION_MAX_M, measured
-    assert measured["estimate_attitude_rms_deg"] <= ESTIMATE_ATTITUDE_RMS_DEG, measured
-    assert measured["estimate_attitude_max_deg"] <= ESTIMATE_ATTITUDE_MAX_DEG, measured
-    assert final_position <= FINAL_POSITION_TOL_M, measured
-    assert final_attitude <= FINAL_ATTITUDE_TOL_DEG, measured
+    assert measured["horizontal_sigmas_max"] <= HORIZONTAL_SIGMAS, measured
+    assert measured["horizontal_drift_m"] <= HORIZONTAL_DRIFT_M, measured
+    assert measured["vertical_error_max_m"] <= VERTICAL_M, measured
+    assert measured["attitude_error_rms_deg"] <= ATTITUDE_RMS_DEG, measured
+    assert measured["attitude_error_max_deg"] <= ATTITUDE_MAX_DEG, measured
+    assert measured["estimate_reached_m"] <= REACHED_M, measured
+    assert measured["truth_final_attitude_deg"] <= REACHED_DEG, measured
 
 
 def run_unarmed(tmp_path, name: str, seed: int) -> tuple[bytes, bytes]:
