@@ -108,14 +108,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gcs-port", type=int, default=14550, metavar="PORT",
                    help="UDP port on 127.0.0.1 the autopilot sends to for your ground station (default 14550)")
     p.add_argument("--sim-port", type=int, default=0, metavar="PORT",
-                   help="sim-link (ODOMETRY) UDP port (default: a free one)")
+                   help="sim-link (sensor readings, ODOMETRY) UDP port (default: a free one)")
     p.add_argument("--scenario", choices=SCENARIO_NAMES, help="fly a scripted scenario, then stop")
     p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
                    help="scenario option (uuv-gcs run --list shows them)")
     p.add_argument("--depth", type=float, default=3.0, help="scenario start depth, m (default 3)")
     p.add_argument("--duration", type=float, metavar="S",
                    help="simulated seconds to run (with --scenario: the scenario's duration)")
-    p.add_argument("--seed", type=int, default=0, help="plant seed: model error, noise, CAN loss (default 0)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="plant seed: model error, noise, CAN loss, sensor noise (default 0)")
+    p.add_argument("--state", choices=("estimate", "truth"),
+                   help="what the autopilot flies on: its EKF's estimate from the plant's sensors (give a "
+                   "--floor-depth within the DVL's 50 m) or the ground truth (default: the autopilot's, truth)")
     f = p.add_argument_group("plant faults and options (passed to uuv-plant)")
     f.add_argument("--model-error", metavar="FRACTION", help="plant parameters off by up to +-FRACTION")
     f.add_argument("--fail-thruster", action="append", default=[], metavar="IDX@T",
@@ -123,7 +127,10 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--can-drop", metavar="RATE", help="fraction of CAN frames the ESCs lose")
     f.add_argument("--current", nargs=3, metavar=("N", "E", "D"), help="constant water current, m/s")
     f.add_argument("--state-noise", nargs="+", metavar="SIGMA", help="noise on the reported state")
-    f.add_argument("--floor-depth", metavar="M", help="sea-floor depth")
+    f.add_argument("--floor-depth", metavar="M", help="sea-floor depth (the DVL's bottom lock needs one)")
+    f.add_argument("--no-sensors", action="store_true", help="the plant sends ODOMETRY only")
+    f.add_argument("--sensor-fault", action="append", default=[], metavar="SENSOR:KIND@T",
+                   help="a sensor fault, e.g. dvl:dropout@30-60 (uuv-plant --help); repeatable")
     f.add_argument("--initial-depth", metavar="M", help="start depth")
     f.add_argument("--initial-pose", nargs=6, metavar=("N", "E", "D", "ROLL", "PITCH", "YAW"),
                    help="start pose (m, degrees)")
@@ -143,6 +150,10 @@ def plant_fault_args(args: argparse.Namespace) -> list[str]:
             out += [flag, str(value)]
     for spec in args.fail_thruster:
         out += ["--fail-thruster", spec]
+    for spec in args.sensor_fault:
+        out += ["--sensor-fault", spec]
+    if args.no_sensors:
+        out.append("--no-sensors")
     for flag, values in (("--current", args.current), ("--state-noise", args.state_noise),
                          ("--initial-pose", args.initial_pose)):
         if values:
@@ -192,6 +203,7 @@ def config_from_args(args: argparse.Namespace) -> StackConfig:
         plant_args=tuple(plant_fault_args(args)),
         autopilot_args=tuple(args.autopilot_arg),
         record_can=args.record_can,
+        state=args.state,
     )
 
 

@@ -8,7 +8,7 @@ controller state, the last sim-link state and the link-health times. Its
 ==================  ===========  =========  ===============================================
 task                rate         budget us  what
 ==================  ===========  =========  ===============================================
-sim_link_input      control      200        newest ODOMETRY (real time; lockstep: the tick's), readings queued
+sim_link_input      control      500        newest ODOMETRY (real time; lockstep: the tick's), readings queued
 navigation          control      1000       readings fed to the estimator; the state flown (estimate or truth)
 mavlink_input       every pass   1000       GCS messages: commands, targets, missions, params, sticks
 mission             every pass   300        upload re-requests and timeouts, AUTO's events, MISSION_CURRENT
@@ -290,7 +290,7 @@ class Autopilot:
 
         self.tasks: tuple[Task, ...] = (
             #    task               rate          budget_us  what
-            Task("sim_link_input", CONTROL, 200, self._sim_link_input),
+            Task("sim_link_input", CONTROL, 500, self._sim_link_input),  # real time: decodes the readings too
             Task("navigation", CONTROL, 1000, self._navigation),
             Task("mavlink_input", EVERY_PASS, 1000, self._mavlink_input),
             Task("mission", EVERY_PASS, 300, self._mission),

@@ -74,6 +74,10 @@ are averaged: the gyro mean is w_b; the specific-force mean f gives down, k = -f
 along it, a_b = (g - |f|) k; with the magnetometer mean, TRIAD gives q: body (k, k x m, ...) onto
 NED (e_3, e_3 x h_n, h_n), h_n the field's horizontal direction at azimuth D. Depth comes from the
 last pressure reading, the horizontal position from the last GPS fix or, without one, home (0, 0).
+The vertical bias (g - |f|) k is the bias only if the vehicle was at rest: one still settling (sinking from
+the surface, bobbing) hides a mean heave acceleration in it, so its sigma includes ``alignment_heave_ms2``
+(else a settling start leaves a bias error the filter is sure it has not, and its gate then rejects every
+depth and DVL reading that would correct it).
 The horizontal accelerometer bias cannot be told from tilt at rest: P starts with that correlation,
 dtheta_tilt = -(k x da_b) / g, and with the heading error that the tilt implies through the dip
 (the heading H above, set to zero), so the filter is consistent from its first step. A mean
