@@ -17,7 +17,8 @@ ODOMETRY(0) until the autopilot answers), and :meth:`StateEstimation.estimate` i
 - the filter's solution at its time (its last IMU reading; in lockstep t_k,
   the tick's own time, since the IMU rate is a whole multiple of the control
   rate), or
-- None while the filter is not usable (aligning, UNUSABLE, or no IMU yet): no
+- None while the filter is not usable (aligning, UNUSABLE, or no IMU yet; its
+  health is taken every STATUS_PERIOD_S of filter time): no
   pose, so no control, and once the last usable estimate is older than
   UUV_SIM_TIMEOUT the stale-state failsafe zeroes the thrust and disarms, as
   for a silent plant.
@@ -39,6 +40,11 @@ from protocols.sensor_samples import SensorSample
 from uuv_autopilot.gnc.attitude import error_angle, quat_conj, quat_mul
 from uuv_autopilot.gnc.estimator import EkfHealth, EkfStatus, NavigationSolution
 from uuv_autopilot.navigation import Navigator
+
+
+#: the filter's health is taken at most this often (filter time): its timeouts are seconds, and status()
+#: costs about a third of the four IMU propagations of a 100 Hz tick
+STATUS_PERIOD_S = 0.1
 
 
 class StateSource(enum.Enum):
@@ -97,7 +103,8 @@ class StateEstimation:
                 nav.feed(sample)
                 self.samples += 1
             self._queue.clear()
-            if self.samples:
+            s = self.status
+            if self.samples and (s is None or not s.aligned or nav.filter.time_s - s.time_s >= STATUS_PERIOD_S):
                 self.status = nav.status()
 
     def estimate(self) -> NavigationSolution | None:

@@ -267,9 +267,10 @@ def _exp(dtheta: Sequence[float]) -> Quat:
 
 
 def _chi2_quantile(probability: float, dof: int) -> float:
-    from scipy.stats import chi2  # setup only
+    # chi2.ppf(p, k) = 2 P^-1(k/2, p); scipy.special is loaded already, scipy.stats would cost a second at start
+    from scipy.special import gammaincinv  # setup only
 
-    return float(chi2.ppf(probability, dof))
+    return float(2.0 * gammaincinv(0.5 * dof, probability))
 
 
 def depth_model(*, p: Sequence[float], q: Sequence[float], r_s: Sequence[float]) -> tuple[float, np.ndarray]:
