@@ -41,7 +41,6 @@ from uuv_autopilot.gnc.attitude import error_angle, quat_conj, quat_mul
 from uuv_autopilot.gnc.estimator import EkfHealth, EkfStatus, NavigationSolution
 from uuv_autopilot.navigation import Navigator
 
-
 #: the filter's health is taken at most this often (filter time): its timeouts are seconds, and status()
 #: costs about a third of the four IMU propagations of a 100 Hz tick
 STATUS_PERIOD_S = 0.1
