@@ -136,7 +136,9 @@ class StateEstimation:
         return None
 
     def health_text(self) -> tuple[Severity, str] | None:
-        """A STATUSTEXT when the health (or the aids missing) changed since the last one; None otherwise."""
+        """A STATUSTEXT when the health (or the aids missing) changed since the last one; None otherwise.
+
+        Flying on the truth the filter runs in the shadow: its news is INFO and says so."""
         s = self.status
         if s is None or s.health is EkfHealth.INITIALISING:
             return None
@@ -146,11 +148,14 @@ class StateEstimation:
         first = self._announced is None
         self._announced = now
         if s.health is EkfHealth.HEALTHY:
-            return Severity.INFO, "EKF aligned, healthy" if first else "EKF healthy"
-        if s.health is EkfHealth.DEGRADED:
-            aids = ", ".join(sorted(a.value for a in s.missing))
-            return Severity.WARNING, f"EKF degraded: no {aids}"
-        return Severity.CRITICAL, "EKF unusable"
+            severity, text = Severity.INFO, "EKF aligned, healthy" if first else "EKF healthy"
+        elif s.health is EkfHealth.DEGRADED:
+            severity, text = Severity.WARNING, f"EKF degraded: no {', '.join(sorted(a.value for a in s.missing))}"
+        else:
+            severity, text = Severity.CRITICAL, "EKF unusable"
+        if self.source is StateSource.TRUTH:  # not what the vehicle flies on: news, not an alarm
+            return Severity.INFO, f"{text} (shadow)"
+        return severity, text
 
     def error(self, position_ned_m: Sequence[float], q: Sequence[float]) -> EstimateError | None:
         """The estimate against the true pose of the same time; None before the filter is aligned."""

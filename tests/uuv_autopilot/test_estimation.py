@@ -100,3 +100,18 @@ def test_an_imu_reading_advances_the_filters_time_others_do_not():
     est.add(ImuSample(3.0025, (0.0, 0.0, -VEHICLE.gravity_ms2), (0.0, 0.0, 0.0)))
     est.update()
     assert est.time_s == pytest.approx(3.0025)
+
+
+def test_flying_on_the_truth_the_filters_news_is_information_marked_as_the_shadows():
+    faults = [SensorFault(SensorId.DVL, FaultKind.DROPOUT, 3.0)]
+    samples, _ = readings(6.0, faults=faults)
+    est = StateEstimation(VEHICLE, StateSource.TRUTH)
+    texts = []
+    for k in range(0, len(samples), 20):
+        for s in samples[k:k + 20]:
+            est.add(s)
+        est.update()
+        text = est.health_text()
+        if text is not None:
+            texts.append(text)
+    assert texts == [(Severity.INFO, "EKF aligned, healthy (shadow)"), (Severity.INFO, "EKF degraded: no dvl (shadow)")]
