@@ -118,3 +118,15 @@ def test_a_bad_sensors_table_raises_config_error_naming_file_and_field(what, tom
     assert message.startswith(f"bad.toml: {field}: "), message
     assert phrase in message, message
     assert "expected" in message, message
+
+
+def test_located_moves_the_sensor_site_to_home_and_keeps_the_earth_field():
+    from uuv_autopilot.vehicles import load_vehicle
+    from uuv_autopilot.vehicles.sensors import located
+
+    v = load_vehicle("bluerov2_heavy")
+    moved = located(v, latitude_deg=63.454, longitude_deg=10.376, altitude_m=0.5)
+    site = moved.sensors.site
+    assert (site.latitude_deg, site.longitude_deg, site.altitude_m) == (63.454, 10.376, 0.5)
+    assert site.field_ned_ut == v.sensors.site.field_ned_ut and moved.sensors.dvl == v.sensors.dvl
+    assert v.sensors.site.latitude_deg == 33.846  # the vehicle itself is unchanged
