@@ -58,6 +58,7 @@ import numpy as np
 from protocols.canbus import vcan_present
 from protocols.errors import ConfigError, UuvError
 from protocols.home import DEFAULT_HOME, home_argument
+from tools.instances import InstancePlan, add_instance_arguments, plan_from_args
 from tools.stack import DEFAULT_GCS_LINK, BusChoice, Stack, StackConfig, StackError, free_udp_port
 
 SCENARIO_NAMES = ("paper", "steps", "roll180", "lawnmower", "robustness")
@@ -85,7 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="shipped vehicle name or .toml path (default bluerov2_heavy; paper for --scenario paper)")
     p.add_argument("--bus", default="auto",
                    help="auto (vcan0 if present, else udp_multicast), vcan0, udp_multicast, socketcan:CHANNEL or "
-                   "INTERFACE:CHANNEL (default auto)")
+                   "INTERFACE:CHANNEL (default auto); with -I/--count, auto and vcan mean vcan<K> for instance K")
     p.add_argument("--can-port", type=int, metavar="PORT",
                    help="udp_multicast UDP port (default: a free one, so stacks never share a bus)")
     p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime",
@@ -132,6 +133,7 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--autopilot-arg", action="append", default=[], metavar="ARG",
                    help="any uuv-autopilot argument, one word each: --autopilot-arg=--sysid --autopilot-arg=2")
     p.add_argument("--record-can", action="store_true", help="record the CAN bus to LOG_DIR/can.log (candump -L)")
+    add_instance_arguments(p)
     return p
 
 
@@ -153,19 +155,20 @@ def plant_fault_args(args: argparse.Namespace) -> list[str]:
 def check_bus(bus: BusChoice) -> None:
     """A SocketCAN interface that does not exist is named before anything starts."""
     if bus.interface == "socketcan" and not vcan_present(bus.channel):
-        hint = " (sudo tools/vcan_setup.sh makes vcan0)" if bus.channel.startswith("vcan") else ""
+        hint = f" (sudo tools/vcan_setup.sh {bus.channel} makes it)" if bus.channel.startswith("vcan") else ""
         raise ConfigError(f"--bus: this host has no CAN interface {bus.channel}{hint}; "
                           "--bus udp_multicast needs none")
 
 
-def config_from_args(args: argparse.Namespace) -> StackConfig:
+def config_from_args(args: argparse.Namespace, plan: InstancePlan | None = None) -> StackConfig:
+    """The single stack the flags ask for (with plan: its first instance's bus, tools.instances)."""
     if not 1 <= args.gcs_port <= 65535:
         raise ConfigError(f"--gcs-port {args.gcs_port} outside 1..65535")
     if not (args.rate > 0 and math.isfinite(args.rate)):
         raise ConfigError(f"--rate {args.rate}: expected a number of Hz > 0")
     vehicle = args.vehicle or ("paper" if args.scenario == "paper" else "bluerov2_heavy")
     duration = None if args.scenario else args.duration
-    bus = BusChoice.parse(args.bus, port=args.can_port)
+    bus = plan.bus(plan.first) if plan is not None else BusChoice.parse(args.bus, port=args.can_port)
     check_bus(bus)
     speed = args.speed
     if speed is not None and args.clock != "lockstep":
@@ -429,7 +432,19 @@ def run_robustness(args: argparse.Namespace) -> int:
 def run(args: argparse.Namespace) -> int:
     if args.scenario == "robustness":
         return run_robustness(args)
-    config = config_from_args(args)
+    plan = plan_from_args(args)
+    config = config_from_args(args, plan)
+    if plan is not None and plan.count > 1:
+        from tools import fleet
+
+        return fleet.run(args, plan, config, check_bus)
+    if plan is not None:
+        from tools.fleet import taken_buses
+
+        config = plan.config(config, plan.first, args.gcs_port)
+        taken = taken_buses([(plan.first, config.bus)])
+        if taken:
+            raise StackError(taken[0])
     scenario = None
     scenario_port = None
     if args.scenario:
