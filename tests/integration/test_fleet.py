@@ -320,3 +320,48 @@ class Resender:
             for sysid, target in self.targets.items():
                 self.gcs.goto(sysid, target)
         return True
+
+
+def _two_vehicles(tmp_path, *extra: str) -> tuple[SimRun, int]:
+    k0 = first_instance(2)
+    run = SimRun(tmp_path / "run", "-I", str(k0), "--count", "2", "--auto-sysid", "--clock", "lockstep",
+                 "--speed", "1", "--bus", "udp_multicast", "--gcs-port", str(free_udp_port()), *extra)
+    run.read_until(lambda ln: ln == "uuv-sim: Ctrl-C stops every vehicle", READY_TIMEOUT_S)
+    return run, k0
+
+
+def test_when_a_vehicles_process_dies_uuv_sim_names_it_and_stops_every_vehicle(tmp_path):
+    run, k0 = _two_vehicles(tmp_path)
+    try:
+        victim = run.pids[k0 + 1]["uuv-plant"]
+        os.kill(victim, signal.SIGKILL)
+        code = run.finish()
+        err = "\n".join(run.err)
+        assert code == 1, err
+        assert f"vehicle {k0 + 1} (system {k0 + 2}): uuv-plant (pid {victim}) was killed by SIGKILL" in err
+        assert "stopping every other vehicle (--keep-going keeps them running)" in err
+        assert _gone([p for pids in run.pids.values() for p in pids.values()])
+        assert f"vehicle {k0}: uuv-autopilot (pid {run.pids[k0]['uuv-autopilot']}) stopped" in "\n".join(run.out)
+    finally:
+        run.kill_all()
+
+
+def test_with_keep_going_the_other_vehicles_run_on_after_one_dies(tmp_path):
+    run, k0 = _two_vehicles(tmp_path, "--keep-going")
+    try:
+        victim = run.pids[k0]["uuv-autopilot"]
+        os.kill(victim, signal.SIGKILL)
+        run.read_until(lambda ln: ln == f"uuv-sim: vehicles {k0 + 1} keep running (--keep-going)", 30.0)
+        said = f"vehicle {k0} (system {k0 + 1}): uuv-autopilot (pid {victim}) was killed by SIGKILL"
+        assert said in "\n".join(run.err)
+        assert _gone([run.pids[k0]["uuv-plant"]])  # its vehicle's other process is stopped
+        lines = [run.read_until(lambda ln: ln.startswith("vehicles 1/2 running"), 30.0) for _ in range(3)]
+        times = [float(re.search(rf"\| {k0 + 1}: sys {k0 + 2} t=([0-9.]+)s", ln).group(1)) for ln in lines]
+        assert all(f"| {k0}: dead |" in ln for ln in lines)
+        assert times[0] < times[1] < times[2], lines  # the other vehicle's clock goes on
+        assert _alive(run.pids[k0 + 1]["uuv-plant"]) and _alive(run.pids[k0 + 1]["uuv-autopilot"])
+        run.proc.send_signal(signal.SIGINT)
+        assert run.finish() == 1  # a vehicle died
+        assert _gone([p for pids in run.pids.values() for p in pids.values()])
+    finally:
+        run.kill_all()
