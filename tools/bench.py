@@ -29,6 +29,10 @@ pause of this shared machine does not move it. Sections (``--only NAME``):
 - mission: mission upload time for 100 and 1000 items against the running
   stack in real time, by a pymavlink script and by MAVProxy's ``wp load``
   (tools.mission_bench).
+- vehicles: 1, 2 and 3 vehicles as ``uuv-sim --count N`` runs them, at 100 Hz
+  real time: CPU seconds per simulated second per vehicle, whether every one
+  kept real time, and how many vehicles the machine's cores hold
+  (tools.fleet_bench).
 """
 
 from __future__ import annotations
@@ -527,6 +531,12 @@ def mission_figures() -> list[Figure]:
     return figures(quick=QUICK)
 
 
+def vehicles_figures() -> list[Figure]:
+    from tools.fleet_bench import vehicles_figures as figures  # it imports this module
+
+    return figures()
+
+
 SECTIONS: dict[str, Callable[[], list[Figure]]] = {
     "gnc": gnc_figures,
     "plant": plant_figures,
@@ -536,6 +546,7 @@ SECTIONS: dict[str, Callable[[], list[Figure]]] = {
     "latency": latency_figures,
     "loop": autopilot_figures,
     "mission": mission_figures,
+    "vehicles": vehicles_figures,
 }
 
 

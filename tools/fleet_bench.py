@@ -1,0 +1,109 @@
+"""uuv-bench's ``vehicles`` section: what one vehicle costs at 100 Hz real time, with 1, 2 and 3 on the host.
+
+The vehicles are the ones ``uuv-sim --count N`` runs (tools.fleet: each a
+whole stack, instance K's own CAN bus), each armed in GUIDED holding a pose
+at 2 m with a ground station of its own (tools.gcs_client), as uuv-bench's
+stack sections fly one. Over each window:
+
+- CPU per vehicle: the CPU time (utime + stime, /proc/PID/stat) of every
+  uuv-plant and uuv-autopilot process, over the simulated seconds all the
+  vehicles advanced (their truth logs): core-seconds per simulated second;
+- the slowest vehicle's simulated seconds per wall second: 1 while the
+  machine holds every vehicle in real time;
+- the launcher side: this process's CPU per vehicle (each vehicle's monitor
+  link and ground station, what uuv-sim's supervisor does with the monitors).
+
+From the CPU per vehicle with the most vehicles: how many vehicles this
+machine's cores hold in real time (cores / CPU per vehicle, rounded down;
+the launcher side and whatever else runs on the machine not counted).
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from tools import bench
+from tools.bench import Figure
+from tools.fleet import Fleet
+from tools.gcs_client import GcsClient
+from tools.instances import InstancePlan
+from tools.stack import StackConfig, free_udp_port, last_truth_time_s
+
+FIRST_INSTANCE = 50  # CAN ports 43613 and up: clear of a user's uuv-sim --count from instance 0
+RATE_HZ = 100.0
+
+
+def _counts() -> tuple[int, ...]:
+    return (1, 2) if bench.QUICK else (1, 2, 3)
+
+
+def _measure(n: int) -> dict[str, float]:
+    """Medians over the windows of n vehicles flying (module docstring)."""
+    windows, window_s = (2, 1.0) if bench.QUICK else (4, 3.0)
+    with tempfile.TemporaryDirectory(prefix="uuv-bench-vehicles-") as tmp:
+        plan = InstancePlan(first=FIRST_INSTANCE, count=n, auto_sysid=True, bus_text="udp_multicast")
+        base = StackConfig(log_dir=Path(tmp), clock="realtime", rate_hz=RATE_HZ, plant_args=("--initial-depth", "2"))
+        ports = {k: free_udp_port() for k in plan.instances}
+        fleet = Fleet([(k, replace(plan.config(base, k, 0), gcs_links=(f"udpout:127.0.0.1:{ports[k]}",)))
+                       for k in plan.instances])
+        clients: list[GcsClient] = []
+        try:
+            clients = [GcsClient(f"udpin:127.0.0.1:{ports[k]}") for k in plan.instances]
+            fleet.start()
+            fleet.wait_healthy(60.0 + 20.0 * (n - 1))
+            for gcs in clients:
+                gcs.wait_heartbeat(10.0)
+                for ack in (gcs.set_mode("GUIDED"), gcs.arm()):
+                    if not ack.accepted:
+                        raise RuntimeError(f"bench vehicle refused {ack.command_name}: {ack.reason}")
+                gcs.send_position_target((0.0, 0.0, 2.0), yaw_rad=0.0)
+
+            def serve(seconds: float) -> None:
+                end = time.monotonic() + seconds
+                while time.monotonic() < end:
+                    for gcs in clients:
+                        gcs.poll(0.0)
+                    fleet.poll()
+
+            serve(2.0)
+            pids = [c.pid for v in fleet.vehicles for c in v.stack.children()]
+            rows: dict[str, list[float]] = {"cpu": [], "rtf": [], "launcher": []}
+            for _ in range(windows):
+                c0, l0, w0 = sum(bench._cpu_s(p) for p in pids), time.process_time(), time.monotonic()
+                s0 = [last_truth_time_s(v.stack.truth_log_path()) or 0.0 for v in fleet.vehicles]
+                serve(window_s)
+                c1, l1, w1 = sum(bench._cpu_s(p) for p in pids), time.process_time(), time.monotonic()
+                s1 = [last_truth_time_s(v.stack.truth_log_path()) or 0.0 for v in fleet.vehicles]
+                advanced = [b - a for a, b in zip(s0, s1)]
+                if fleet.running() != fleet.vehicles or min(advanced) <= 0.0:
+                    raise RuntimeError(f"a bench vehicle stopped: simulated seconds advanced {advanced}")
+                rows["cpu"].append((c1 - c0) / sum(advanced))
+                rows["rtf"].append(min(advanced) / (w1 - w0))
+                rows["launcher"].append((l1 - l0) / sum(advanced))
+        finally:
+            for gcs in clients:
+                gcs.close()
+            fleet.stop()
+    return {k: statistics.median(v) for k, v in rows.items()}
+
+
+def vehicles_figures() -> list[Figure]:
+    out = []
+    cost = None
+    for n in _counts():
+        m = _measure(n)
+        label = f"{n} vehicle{'s' if n > 1 else ''}, {RATE_HZ:.0f} Hz real time"
+        out.append(Figure("vehicles", f"{label}: CPU per vehicle (plant + autopilot)", m["cpu"], "core-s/sim s"))
+        out.append(Figure("vehicles", f"{label}: the slowest vehicle's speed", m["rtf"], "sim s/wall s", "1.00"))
+        out.append(Figure("vehicles", f"{label}: launcher side per vehicle (monitor + GCS)", m["launcher"],
+                          "core-s/sim s"))
+        cost = m["cpu"]
+    cores = os.cpu_count() or 1
+    out.append(Figure("vehicles", f"vehicles {cores} cores hold at {RATE_HZ:.0f} Hz by CPU (cores / CPU per vehicle "
+                      f"with {_counts()[-1]})", float(int(cores / cost)), "vehicles"))
+    return out
