@@ -6,22 +6,30 @@ at 2 m with a ground station of its own (tools.gcs_client), as uuv-bench's
 stack sections fly one. Over each window:
 
 - CPU per vehicle: the CPU time (utime + stime, /proc/PID/stat) of every
-  uuv-plant and uuv-autopilot process, over the simulated seconds all the
-  vehicles advanced (their truth logs): core-seconds per simulated second;
-- the slowest vehicle's simulated seconds per wall second: 1 while the
-  machine holds every vehicle in real time;
+  uuv-plant and uuv-autopilot process per vehicle and second: core-seconds
+  per simulated second while the vehicles keep real time, which the next two
+  figures show (the truth logs, flushed once a second, would count simulated
+  time too coarsely over a window of seconds);
+- the slowest vehicle's control rate (the autopilot's own LOOP_HZ) and the
+  worst vehicle's share of control periods taken more than one period late
+  (its OVERRUNS): 100 Hz and 0 % while the machine holds every vehicle;
 - the launcher side: this process's CPU per vehicle (each vehicle's monitor
   link and ground station, what uuv-sim's supervisor does with the monitors).
 
 From the CPU per vehicle with the most vehicles: how many vehicles this
 machine's cores hold in real time (cores / CPU per vehicle, rounded down;
 the launcher side and whatever else runs on the machine not counted).
+
+``python -m tools.fleet_bench N ...`` measures other counts (e.g. as many as
+that bound says, to see whether the slowest vehicle still keeps 1.00).
 """
 
 from __future__ import annotations
 
+import argparse
 import os
 import statistics
+import sys
 import tempfile
 import time
 from dataclasses import replace
@@ -32,14 +40,17 @@ from tools.bench import Figure
 from tools.fleet import Fleet
 from tools.gcs_client import GcsClient
 from tools.instances import InstancePlan
-from tools.stack import StackConfig, free_udp_port, last_truth_time_s
+from tools.stack import StackConfig, free_udp_port
 
 FIRST_INSTANCE = 50  # CAN ports 43613 and up: clear of a user's uuv-sim --count from instance 0
 RATE_HZ = 100.0
 
 
+COUNTS = (1, 2, 3)
+
+
 def _counts() -> tuple[int, ...]:
-    return (1, 2) if bench.QUICK else (1, 2, 3)
+    return COUNTS[:2] if bench.QUICK else COUNTS
 
 
 def _measure(n: int) -> dict[str, float]:
@@ -70,21 +81,28 @@ def _measure(n: int) -> dict[str, float]:
                         gcs.poll(0.0)
                     fleet.poll()
 
+            def named(key: str) -> list[float]:
+                values = [dict(gcs.telemetry().named_values).get(key) for gcs in clients]
+                if None in values:
+                    raise RuntimeError(f"a bench vehicle sends no {key}")
+                return values
+
             serve(2.0)
             pids = [c.pid for v in fleet.vehicles for c in v.stack.children()]
-            rows: dict[str, list[float]] = {"cpu": [], "rtf": [], "launcher": []}
+            rows: dict[str, list[float]] = {"cpu": [], "loop_hz": [], "late": [], "launcher": []}
             for _ in range(windows):
-                c0, l0, w0 = sum(bench._cpu_s(p) for p in pids), time.process_time(), time.monotonic()
-                s0 = [last_truth_time_s(v.stack.truth_log_path()) or 0.0 for v in fleet.vehicles]
+                c0, l0, w0, o0 = sum(bench._cpu_s(p) for p in pids), time.process_time(), time.monotonic(), \
+                    named("OVERRUNS")
                 serve(window_s)
-                c1, l1, w1 = sum(bench._cpu_s(p) for p in pids), time.process_time(), time.monotonic()
-                s1 = [last_truth_time_s(v.stack.truth_log_path()) or 0.0 for v in fleet.vehicles]
-                advanced = [b - a for a, b in zip(s0, s1)]
-                if fleet.running() != fleet.vehicles or min(advanced) <= 0.0:
-                    raise RuntimeError(f"a bench vehicle stopped: simulated seconds advanced {advanced}")
-                rows["cpu"].append((c1 - c0) / sum(advanced))
-                rows["rtf"].append(min(advanced) / (w1 - w0))
-                rows["launcher"].append((l1 - l0) / sum(advanced))
+                c1, l1, w1, o1 = sum(bench._cpu_s(p) for p in pids), time.process_time(), time.monotonic(), \
+                    named("OVERRUNS")
+                if fleet.running() != fleet.vehicles:
+                    raise RuntimeError("a bench vehicle stopped")
+                per_vehicle_s = n * (w1 - w0)
+                rows["cpu"].append((c1 - c0) / per_vehicle_s)
+                rows["launcher"].append((l1 - l0) / per_vehicle_s)
+                rows["loop_hz"].append(min(named("LOOP_HZ")))
+                rows["late"].append(100.0 * max(b - a for a, b in zip(o0, o1)) / ((w1 - w0) * RATE_HZ))
         finally:
             for gcs in clients:
                 gcs.close()
@@ -99,7 +117,9 @@ def vehicles_figures() -> list[Figure]:
         m = _measure(n)
         label = f"{n} vehicle{'s' if n > 1 else ''}, {RATE_HZ:.0f} Hz real time"
         out.append(Figure("vehicles", f"{label}: CPU per vehicle (plant + autopilot)", m["cpu"], "core-s/sim s"))
-        out.append(Figure("vehicles", f"{label}: the slowest vehicle's speed", m["rtf"], "sim s/wall s", "1.00"))
+        out.append(Figure("vehicles", f"{label}: the slowest vehicle's control rate", m["loop_hz"], "Hz",
+                          f"{RATE_HZ:.0f}"))
+        out.append(Figure("vehicles", f"{label}: periods over one period late, worst vehicle", m["late"], "%", "0"))
         out.append(Figure("vehicles", f"{label}: launcher side per vehicle (monitor + GCS)", m["launcher"],
                           "core-s/sim s"))
         cost = m["cpu"]
@@ -107,3 +127,21 @@ def vehicles_figures() -> list[Figure]:
     out.append(Figure("vehicles", f"vehicles {cores} cores hold at {RATE_HZ:.0f} Hz by CPU (cores / CPU per vehicle "
                       f"with {_counts()[-1]})", float(int(cores / cost)), "vehicles"))
     return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m tools.fleet_bench", description=__doc__.split("\n\n")[0])
+    p.add_argument("counts", type=int, nargs="+", metavar="N", help="numbers of vehicles to measure")
+    args = p.parse_args(argv)
+    if min(args.counts) < 1:
+        p.error("a count is 1 or more")
+    global COUNTS
+    COUNTS = tuple(args.counts)
+    print(f"machine: {bench.machine()}; reference loop {bench.reference_ms():.1f} ms", flush=True)
+    for f in vehicles_figures():
+        print(f"{f.name:72s}  {f.value:8.3f}  {f.unit}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
