@@ -17,8 +17,9 @@ stack sections fly one. Over each window:
   link and ground station, what uuv-sim's supervisor does with the monitors).
 
 From the CPU per vehicle with the most vehicles: how many vehicles this
-machine's cores hold in real time (cores / CPU per vehicle, rounded down;
-the launcher side and whatever else runs on the machine not counted).
+machine's cores could hold by CPU alone (cores / CPU per vehicle, rounded
+down): an upper bound, since the launcher side, the rest of the machine's
+load and the scheduling of twice as many processes as vehicles are not in it.
 
 ``python -m tools.fleet_bench N ...`` measures other counts (e.g. as many as
 that bound says, to see whether the slowest vehicle still keeps 1.00).
@@ -59,12 +60,14 @@ def _measure(n: int) -> dict[str, float]:
     with tempfile.TemporaryDirectory(prefix="uuv-bench-vehicles-") as tmp:
         plan = InstancePlan(first=FIRST_INSTANCE, count=n, auto_sysid=True, bus_text="udp_multicast")
         base = StackConfig(log_dir=Path(tmp), clock="realtime", rate_hz=RATE_HZ, plant_args=("--initial-depth", "2"))
-        ports = {k: free_udp_port() for k in plan.instances}
-        fleet = Fleet([(k, replace(plan.config(base, k, 0), gcs_links=(f"udpout:127.0.0.1:{ports[k]}",)))
-                       for k in plan.instances])
         clients: list[GcsClient] = []
+        fleet = None
         try:
-            clients = [GcsClient(f"udpin:127.0.0.1:{ports[k]}") for k in plan.instances]
+            for _ in plan.instances:  # bound before the stacks draw their free ports
+                clients.append(GcsClient(f"udpin:127.0.0.1:{free_udp_port()}"))
+            fleet = Fleet([(k, replace(plan.config(base, k, 0),
+                                       gcs_links=(f"udpout:127.0.0.1:{gcs.local_address[1]}",)))
+                           for k, gcs in zip(plan.instances, clients)])
             fleet.start()
             fleet.wait_healthy(60.0 + 20.0 * (n - 1))
             for gcs in clients:
@@ -106,7 +109,8 @@ def _measure(n: int) -> dict[str, float]:
         finally:
             for gcs in clients:
                 gcs.close()
-            fleet.stop()
+            if fleet is not None:
+                fleet.stop()
     return {k: statistics.median(v) for k, v in rows.items()}
 
 
@@ -124,8 +128,8 @@ def vehicles_figures() -> list[Figure]:
                           "core-s/sim s"))
         cost = m["cpu"]
     cores = os.cpu_count() or 1
-    out.append(Figure("vehicles", f"vehicles {cores} cores hold at {RATE_HZ:.0f} Hz by CPU (cores / CPU per vehicle "
-                      f"with {_counts()[-1]})", float(int(cores / cost)), "vehicles"))
+    out.append(Figure("vehicles", f"vehicles {cores} cores could hold by CPU alone, an upper bound (cores / CPU with "
+                      f"{_counts()[-1]})", float(int(cores / cost)), "vehicles"))
     return out
 
 
