@@ -129,7 +129,7 @@ class Fleet:
 
     def start(self) -> None:
         """Refuse buses already in use, then start every vehicle; FleetError (all stopped) if one cannot start."""
-        taken = taken_buses([(v.instance, v.stack.config.bus) for v in self.vehicles])
+        taken = taken_buses([(v.instance, bus) for v in self.vehicles if (bus := v.stack.config.bus) is not None])
         if taken:
             raise FleetError("; ".join(taken))
         for v in self.vehicles:
@@ -255,11 +255,11 @@ def run(args: argparse.Namespace, plan: InstancePlan, base: StackConfig,
     status = 0
     try:
         fleet.start()
-        for v in fleet.vehicles:
-            s = v.stack
-            _say(f"starting vehicle {v.instance}: uuv-plant (pid {s.plant.pid}) and uuv-autopilot (pid "
-                 f"{s.autopilot.pid}), CAN {s.config.bus.describe()}, home {s.config.home.flag()}, logs in "
-                 f"{s.log_dir}/")
+        for (k, config), v in zip(configs, fleet.vehicles):
+            pids = {c.name: c.pid for c in v.stack.children()}
+            bus = config.bus.describe() if config.bus is not None else "auto"
+            _say(f"starting vehicle {k}: uuv-plant (pid {pids['uuv-plant']}) and uuv-autopilot (pid "
+                 f"{pids['uuv-autopilot']}), CAN {bus}, home {config.home.flag()}, logs in {v.stack.log_dir}/")
         timeout = HEALTH_TIMEOUT_S + HEALTH_TIMEOUT_PER_VEHICLE_S * (len(configs) - 1)
         if not fleet.wait_healthy(timeout, stop):
             return 0

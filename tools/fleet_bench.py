@@ -28,6 +28,7 @@ that bound says, to see whether the slowest vehicle still keeps 1.00).
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import statistics
 import sys
@@ -86,9 +87,10 @@ def _measure(n: int) -> dict[str, float]:
 
             def named(key: str) -> list[float]:
                 values = [dict(gcs.telemetry().named_values).get(key) for gcs in clients]
-                if None in values:
+                known = [v for v in values if v is not None]
+                if len(known) < len(values):
                     raise RuntimeError(f"a bench vehicle sends no {key}")
-                return values
+                return known
 
             serve(2.0)
             pids = [c.pid for v in fleet.vehicles for c in v.stack.children()]
@@ -116,7 +118,7 @@ def _measure(n: int) -> dict[str, float]:
 
 def vehicles_figures() -> list[Figure]:
     out = []
-    cost = None
+    cost = math.nan
     for n in _counts():
         m = _measure(n)
         label = f"{n} vehicle{'s' if n > 1 else ''}, {RATE_HZ:.0f} Hz real time"

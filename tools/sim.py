@@ -442,7 +442,7 @@ def run(args: argparse.Namespace) -> int:
         from tools.fleet import taken_buses
 
         config = plan.config(config, plan.first, args.gcs_port)
-        taken = taken_buses([(plan.first, config.bus)])
+        taken = taken_buses([(plan.first, plan.bus(plan.first))])
         if taken:
             raise StackError(taken[0])
     scenario = None
