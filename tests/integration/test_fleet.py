@@ -131,8 +131,8 @@ def _gone(pids, timeout_s: float = 10.0) -> bool:
 
 
 def first_instance(count: int) -> int:
-    """A random first instance whose system ids fit and whose CAN ports no test of this suite draws (40000-60000
-    are fake_autopilot.can_port's) except by a one-in-thousands chance."""
+    """A random first instance whose system ids fit: two runs (or another test's random CAN port, 40000-60000)
+    meet on a port once in hundreds of draws, and then uuv-sim refuses the bus in use rather than share it."""
     return random.SystemRandom().randrange(30, 250 - count)
 
 
@@ -365,3 +365,26 @@ def test_with_keep_going_the_other_vehicles_run_on_after_one_dies(tmp_path):
         assert _gone([p for pids in run.pids.values() for p in pids.values()])
     finally:
         run.kill_all()
+
+
+def test_a_second_uuv_sim_of_the_same_instance_is_refused_naming_the_nodes_on_its_bus(tmp_path):
+    k = first_instance(1)
+    first = SimRun(tmp_path / "first", "-I", str(k), "--clock", "lockstep", "--speed", "1",
+                   "--gcs-port", str(free_udp_port()))
+    try:
+        first.read_until(lambda ln: ln == "uuv-sim: Ctrl-C stops both processes", READY_TIMEOUT_S)
+        assert any(f"port {CAN_BASE_PORT + 10 * k}, sim link" in ln for ln in first.out), first.out
+        assert (first.log_dir / f"vehicle-{k}" / "truth.csv").exists()
+        second = SimRun(tmp_path / "second", "-I", str(k), "--gcs-port", str(free_udp_port()))
+        try:
+            assert second.finish() == 1
+        finally:
+            second.kill_all()
+        said = "\n".join(second.err)
+        assert (f"vehicle {k}'s CAN bus udp_multicast {MULTICAST_GROUP} port {CAN_BASE_PORT + 10 * k} already "
+                "carries traffic (node 10, node 20, node 21") in said, said
+        assert not (tmp_path / "second").exists()  # refused before anything started
+        first.proc.send_signal(signal.SIGINT)
+        assert first.finish() == 0
+    finally:
+        first.kill_all()
