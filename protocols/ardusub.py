@@ -44,6 +44,15 @@ SET_ATTITUDE_TARGET type_mask (:class:`AttMask`)
     target is refused); THRUST_BODY_SET (bit 5) is refused. When thrust is used
     it is ArduSub's climb command: 0.5 holds depth, 1.0 rises at
     WPNAV_SPEED_UP, 0.0 sinks at WPNAV_SPEED_DN (linear between).
+Refusals
+    A refused GUIDED target (SET_POSITION_TARGET_*, SET_ATTITUDE_TARGET carry no
+    acknowledgement) is announced as a WARNING STATUSTEXT starting with
+    :data:`TARGET_REFUSED`, so a ground station can tell it from other texts.
+    A repeated refusal is announced once, not once per target.
+    MAV_CMD_REQUEST_MESSAGE for STATUSTEXT (:data:`STATE_TEXT_MESSAGE`) is
+    answered with one STATUSTEXT saying why the vehicle is armed or disarmed
+    (which failsafe disarmed it, and when), for a ground station that was not
+    listening when it happened.
 Commands
     COMPONENT_ARM_DISARM param1 1/0; param2 = 21196 (:data:`FORCE_ARM_MAGIC`)
     skips the pre-arm checks or forces a disarm, as ArduPilot.
@@ -80,6 +89,8 @@ MAV_COMP_ID_AUTOPILOT1 = 1
 MAVLINK_VERSION = 3
 
 FORCE_ARM_MAGIC = 21196
+TARGET_REFUSED = "Target refused: "  # the STATUSTEXT prefix of a refused GUIDED target (Refusals)
+STATE_TEXT_MESSAGE = 253  # REQUEST_MESSAGE(STATUSTEXT): why the vehicle is armed or disarmed (Refusals)
 
 Vec3 = tuple[float, float, float]
 
@@ -385,6 +396,7 @@ class ArmingCheck(enum.IntFlag):
     ALL = 1
     INS = 16  # state estimate: fresh ODOMETRY from the sim link
     PARAMETERS = 32
+    RC = 64  # ArduPilot's RC channels: a sub's pilot link is its ground station (SYSID_MYGCS heartbeat)
     SYSTEM = 8192  # every ESC alive
 
 

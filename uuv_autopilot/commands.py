@@ -17,7 +17,7 @@ DO_SET_MODE (176)                      p1 base_mode (CUSTOM_MODE_ENABLED require
 SET_MODE (message #11)                 same rules; acknowledged as ArduPilot does (command = 11)
 SET_MESSAGE_INTERVAL (511)             p1 message id, p2 interval us (-1 off, 0 default)
 GET_MESSAGE_INTERVAL (510)             answered with MESSAGE_INTERVAL
-REQUEST_MESSAGE (512)                  p1 message id: sent once
+REQUEST_MESSAGE (512)                  p1 message id: sent once (STATUSTEXT: why armed or disarmed)
 REQUEST_AUTOPILOT_CAPABILITIES (520)   p1 1: AUTOPILOT_VERSION
 DO_REPOSITION (192)                    COMMAND_INT only: a GUIDED target through the origin
 DO_SET_HOME (179)                      p1 1: home here (fresh state needed); else p5 lat, p6 lon, p7 alt
@@ -75,6 +75,9 @@ class ArmingInputs:
     esc_alive: tuple[bool, ...]
     params_problem: str | None  # why the parameters cannot make a controller, None = fine
     arming_check: int  # ARMING_CHECK bitmask
+    gcs_sysid: int = 255  # SYSID_MYGCS
+    gcs_heartbeat_age_s: float | None = None  # since SYSID_MYGCS's last heartbeat, None = never heard
+    gcs_timeout_s: float | None = None  # FS_GCS_TIMEOUT, None = the GCS failsafe is disabled
 
 
 @dataclass(frozen=True)
@@ -176,6 +179,10 @@ def prearm_failure(a: ArmingInputs) -> str | None:
             return f"PreArm: ESC {','.join(dead)} not alive"
     if _checks_enabled(a.arming_check, ArmingCheck.PARAMETERS) and a.params_problem is not None:
         return f"PreArm: {a.params_problem}"
+    if (_checks_enabled(a.arming_check, ArmingCheck.RC) and a.gcs_timeout_s is not None
+            and a.gcs_heartbeat_age_s is not None and a.gcs_heartbeat_age_s > a.gcs_timeout_s):
+        # armed, the GCS failsafe would act at once: say whose heartbeat it waits for (ArduSub's SYSID_MYGCS)
+        return f"PreArm: MYGCS {a.gcs_sysid} heartbeat lost (SYSID_MYGCS)"
     return None
 
 
@@ -299,7 +306,7 @@ def _reposition(cmd: CommandInt, ctx: CommandContext) -> CommandOutcome:
         switch = True
     target = reposition_target(cmd, ctx.pose.position_ned_m, ctx.limits, ctx.origin, ctx.home_alt_m)
     if isinstance(target, Rejected):
-        return _refuse(command, Result.DENIED, target.reason)
+        return _refuse(command, Result.DENIED, f"Reposition refused: {target.reason}")
     return CommandOutcome(command, Result.ACCEPTED, action=RepositionAction(target, switch))
 
 

@@ -15,16 +15,24 @@ ESC           an ESC not alive (CanLink)                   warn, mark its thrust
                                                            re-allocates over the rest
 GCS           no heartbeat from SYSID_MYGCS for            FS_GCS_ENABLE: 1 warn, 2 disarm, 3 ALT_HOLD
               FS_GCS_TIMEOUT after one was heard, armed    (hold depth), 4 SURFACE; once per loss; a warning
-                                                           every 30 s while lost (ArduSub)
+                                                           naming the awaited id every 30 s while lost
+                                                           (ArduSub's "MYGCS: 255, heartbeat lost")
 PILOT_INPUT   no MANUAL_CONTROL for FS_PILOT_TIMEOUT in a  neutral sticks; FS_PILOT_INPUT 2 disarms
               pilot mode, armed (counted from the later
               of the last input, arming and mode entry)
 TARGET        GUIDED target stream silent for              hold the last target (rates zeroed)
-              UUV_TGT_TIMEOUT
+              UUV_TGT_TIMEOUT while the last target moves
+              (velocity, acceleration, rates, a trajectory)
 ============  ===========================================  ==============================================
 
+A position or attitude target that does not move needs no refreshing: GUIDED
+holds it (as ArduSub does), so a single target, or a stream of the same one
+that stops, is no failsafe; only a target whose motion would run on is.
+
 Each trigger and each recovery is announced once (STATUSTEXT); the active set
-goes into SYS_STATUS health and HEARTBEAT.system_status.
+goes into SYS_STATUS health and HEARTBEAT.system_status. A failsafe that
+disarms names itself in :attr:`FailsafeDecision.disarm_reason`, which the loop
+keeps as the reason the vehicle is disarmed.
 """
 
 from __future__ import annotations
@@ -54,6 +62,7 @@ class FailsafeSettings:
     pilot_timeout_s: float = 3.0  # FS_PILOT_TIMEOUT
     target_timeout_s: float = 3.0  # UUV_TGT_TIMEOUT
     state_timeout_s: float = 0.5  # UUV_SIM_TIMEOUT
+    gcs_sysid: int = 255  # SYSID_MYGCS: the ground station whose heartbeats are awaited
 
     def __post_init__(self) -> None:
         for name in ("gcs_timeout_s", "pilot_timeout_s", "target_timeout_s", "state_timeout_s"):
@@ -75,6 +84,7 @@ class FailsafeInputs:
     last_gcs_heartbeat_s: float | None  # last HEARTBEAT from SYSID_MYGCS
     last_pilot_s: float | None  # later of last MANUAL_CONTROL, arming, mode entry
     last_target_s: float | None  # last accepted GUIDED target since entering GUIDED
+    target_moves: bool = False  # the GUIDED target moves on by itself (velocity, acceleration, rates)
 
 
 @dataclass(frozen=True)
@@ -93,6 +103,7 @@ class FailsafeDecision:
     pilot_neutral: bool  # ignore the sticks: centred
     failed_escs: frozenset[int]  # thrusters the allocator must leave out
     announcements: tuple[Announcement, ...]
+    disarm_reason: str | None = None  # which failsafe disarms, when disarm is set
 
     @property
     def any_active(self) -> bool:
@@ -113,12 +124,14 @@ class FailsafeMonitor:
         self._pilot_triggered = False
         self._target_lost = False
         self.trigger_counts = {f: 0 for f in Failsafe}
+        self.last_triggered: Failsafe | None = None  # the failsafe that triggered last (the status line shows it)
 
     def update(self, i: FailsafeInputs) -> FailsafeDecision:
         s = self.settings
         say: list[Announcement] = []
         active: set[Failsafe] = set()
         disarm = False
+        disarm_reason: str | None = None
         set_mode = None
         now = i.now_s
 
@@ -128,9 +141,10 @@ class FailsafeMonitor:
             active.add(Failsafe.SIM_STATE)
             if self._state_seen and not self._stale:
                 self.trigger_counts[Failsafe.SIM_STATE] += 1
+                self.last_triggered = Failsafe.SIM_STATE
                 say.append(Announcement(Severity.CRITICAL, "Failsafe: sim-link state stale, thrust zero"))
             if i.armed:
-                disarm = True
+                disarm, disarm_reason = True, "sim-link state stale"
         elif self._stale and self._state_seen:
             say.append(Announcement(Severity.INFO, "Sim-link state fresh again"))
         if not stale:
@@ -142,6 +156,7 @@ class FailsafeMonitor:
         for e in sorted(lost - self._lost):
             if e in self._ever_alive:
                 self.trigger_counts[Failsafe.ESC] += 1
+                self.last_triggered = Failsafe.ESC
                 say.append(Announcement(Severity.CRITICAL, f"Failsafe: ESC {e} lost, thruster marked failed"))
         for e in sorted(self._lost - lost):
             if e in self._ever_alive:
@@ -161,13 +176,14 @@ class FailsafeMonitor:
             else:
                 if self._gcs_warned_s is None or now - self._gcs_warned_s >= GCS_WARN_PERIOD_S:
                     self._gcs_warned_s = now
-                    say.append(Announcement(Severity.WARNING, "GCS heartbeat lost"))
+                    say.append(Announcement(Severity.WARNING, f"MYGCS: {s.gcs_sysid}, heartbeat lost"))
                 if not self._gcs_triggered and i.armed:
                     self._gcs_triggered = True
                     self.trigger_counts[Failsafe.GCS] += 1
+                    self.last_triggered = Failsafe.GCS
                     action = s.gcs_action
                     if action is FsGcsAction.DISARM:
-                        disarm = True
+                        disarm, disarm_reason = True, disarm_reason or f"MYGCS {s.gcs_sysid} heartbeat lost"
                         say.append(Announcement(Severity.CRITICAL, "Failsafe: GCS lost, disarming"))
                     elif action is FsGcsAction.DEPTH_HOLD:
                         set_mode = Mode.ALT_HOLD
@@ -194,8 +210,9 @@ class FailsafeMonitor:
             if i.armed and not self._pilot_triggered:
                 self._pilot_triggered = True
                 self.trigger_counts[Failsafe.PILOT_INPUT] += 1
+                self.last_triggered = Failsafe.PILOT_INPUT
                 if s.pilot_action is FsPilotAction.DISARM:
-                    disarm = True
+                    disarm, disarm_reason = True, disarm_reason or "lost manual control"
                     say.append(Announcement(Severity.CRITICAL, "Failsafe: lost manual control, disarming"))
                 else:
                     say.append(Announcement(Severity.CRITICAL, "Failsafe: lost manual control"))
@@ -206,17 +223,20 @@ class FailsafeMonitor:
         if self._pilot_triggered:
             active.add(Failsafe.PILOT_INPUT)
 
-        # GUIDED target stream
+        # GUIDED target stream: only a target that moves on by itself needs one (module docstring)
         hold = False
-        target_lost = (
+        silent = (
             i.mode is Mode.GUIDED and i.last_target_s is not None and now - i.last_target_s > s.target_timeout_s
         )
-        if target_lost and not self._target_lost:
+        if not silent:
+            self._target_lost = False
+        elif not self._target_lost and i.target_moves:
+            self._target_lost = True  # until a fresh target: holding stops the motion the trigger looked at
             hold = True
             self.trigger_counts[Failsafe.TARGET] += 1
+            self.last_triggered = Failsafe.TARGET
             say.append(Announcement(Severity.WARNING, "Failsafe: target stream lost, holding"))
-        self._target_lost = target_lost
-        if target_lost:
+        if self._target_lost:
             active.add(Failsafe.TARGET)
 
         return FailsafeDecision(
@@ -228,4 +248,5 @@ class FailsafeMonitor:
             pilot_neutral=pilot_neutral,
             failed_escs=lost,
             announcements=tuple(say),
+            disarm_reason=disarm_reason if disarm else None,
         )

@@ -81,7 +81,16 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from protocols.ardusub import MAV_TYPE_GCS, Mode, MsgId, Result, Severity
+from protocols.ardusub import (
+    MAV_TYPE_GCS,
+    STATE_TEXT_MESSAGE,
+    TARGET_REFUSED,
+    FsGcsAction,
+    Mode,
+    MsgId,
+    Result,
+    Severity,
+)
 from protocols.simlink import SimState
 from uuv_autopilot import status as st
 from uuv_autopilot import telemetry as tm
@@ -148,7 +157,7 @@ CONTROL = "control"  # a task of the control tick
 EVERY_PASS = "every pass"  # control ticks and idle passes
 IDLE_WAKE_S = 0.01  # lockstep: longest wait for ODOMETRY before an idle pass
 TELEMETRY_HZ = 50.0
-TEXT_RATE_LIMIT_S = 2.0  # the same refusal text at most this often
+TEXT_RATE_LIMIT_S = 2.0  # a refusal text repeated more often than this is said once (Autopilot.text)
 OVERRUN_REPORT_PERIOD_S = 10.0  # overruns are logged at most this often
 HOME_NED_M = (0.0, 0.0, 0.0)  # home starts at the origin of the local frame (DO_SET_HOME moves it)
 AUTOPILOT_UID_BASE = 0x5555_0000  # AUTOPILOT_VERSION.uid = base + SYSID_THISMAV
@@ -265,6 +274,7 @@ class Autopilot:
         self.missions = missions if missions is not None else MissionService(MissionStore())
         self._mission_current_sent: CurrentOut | None = None
         self.decision: FailsafeDecision | None = None
+        self.disarm_reason: tuple[float, str] | None = None  # (vehicle time, why) of the last disarm
         self.failed: frozenset[int] = frozenset()
         self.rawcommands_sent = 0
         self.errors = 0
@@ -443,15 +453,17 @@ class Autopilot:
         return Pose(s.position_ned_m, s.q, s.velocity_body_ms + s.rates_body_rads)
 
     def text(self, severity: Severity, text: str, *, limit: bool = False) -> None:
-        """Queue a STATUSTEXT for every link (and the log); limit: at most once per TEXT_RATE_LIMIT_S."""
+        """Queue a STATUSTEXT for every link (and the log); limit: once per run of repeats closer than
+        TEXT_RATE_LIMIT_S (a refusal is told once, not once per target of a stream)."""
         now = self._wall()
         if limit:
-            last = self._text_times.get(text)
-            if last is not None and now - last < TEXT_RATE_LIMIT_S:
-                return
+            # said once while it keeps coming (each repeat within the window extends it), again after a pause;
             # texts carry numbers (a refused target's value): keep only the ones still inside their window
+            last = self._text_times.get(text)
             self._text_times = {t: s for t, s in self._text_times.items() if now - s < TEXT_RATE_LIMIT_S}
             self._text_times[text] = now
+            if last is not None and now - last < TEXT_RATE_LIMIT_S:
+                return
         log.log(logging.WARNING if severity <= Severity.WARNING else logging.INFO, "%s", text)
         self.gcs.statustext(severity, text)
 
@@ -506,6 +518,7 @@ class Autopilot:
         self.armed = False
         self.armed_wall_s = None
         self.tick = IDLE
+        self.disarm_reason = (self.vehicle_time_s, why)
         self.text(Severity.CRITICAL if why != "Disarmed" else Severity.INFO, why)
 
     def _set_mode(self, mode: Mode) -> bool:
@@ -622,6 +635,10 @@ class Autopilot:
                 esc_alive=self._esc_alive(now),
                 params_problem=self.params_problem,
                 arming_check=self.settings.arming_check,
+                gcs_sysid=self.settings.gcs_sysid,
+                gcs_heartbeat_age_s=None if self.gcs_heartbeat_wall_s is None else now - self.gcs_heartbeat_wall_s,
+                gcs_timeout_s=(None if self.settings.failsafe.gcs_action is FsGcsAction.DISABLED
+                               else self.settings.failsafe.gcs_timeout_s),
             ),
             pose=pose,
             limits=self.settings.limits,
@@ -648,7 +665,10 @@ class Autopilot:
             interval = sched.interval_us(action.message_id)
             self.gcs.reply(source, lambda mav: tm.encode_message_interval(mav, action.message_id, interval))
         elif isinstance(action, SendMessageAction):
-            result = self._request_message(sched, action.message_id)
+            if action.message_id == STATE_TEXT_MESSAGE:
+                self._state_text()
+            else:
+                result = self._request_message(sched, action.message_id)
         elif isinstance(action, RepositionAction):
             if action.switch_to_guided and not self._set_mode(Mode.GUIDED):
                 return Result.FAILED
@@ -687,9 +707,20 @@ class Autopilot:
 
     def _request_message(self, sched: IntervalScheduler, message_id: int) -> Result:
         if message_id in (MsgId.GPS_GLOBAL_ORIGIN, MsgId.HOME_POSITION) and self.origin is None:
-            self.text(Severity.WARNING, "No global origin: send SET_GPS_GLOBAL_ORIGIN")
+            self.text(Severity.WARNING, "No global origin: send SET_GPS_GLOBAL_ORIGIN", limit=True)
             return Result.DENIED
         return sched.request(message_id)
+
+    def _state_text(self) -> None:
+        """Why the vehicle is armed or disarmed, for a ground station that was not listening then (ardusub Refusals)."""
+        if self.armed:
+            since = self.armed_wall_s if self.armed_wall_s is not None else self._wall()
+            self.text(Severity.INFO, f"Armed in {self.mode.name} for {self._wall() - since:.0f} s")
+        elif self.disarm_reason is None:
+            self.text(Severity.INFO, "Disarmed since boot")
+        else:
+            when, why = self.disarm_reason
+            self.text(Severity.INFO, f"{why} ({self.vehicle_time_s - when:.0f} s ago)")
 
     def _ack(self, msg: CommandLong | CommandInt | SetMode, result: Result) -> None:
         command = msg.command if isinstance(msg, (CommandLong, CommandInt)) else int(MsgId.SET_MODE)
@@ -699,11 +730,11 @@ class Autopilot:
     def _on_target(self, msg: SetPositionTargetLocalNed | SetPositionTargetGlobalInt | SetAttitudeTarget,
                    now: float) -> None:
         if self.mode.number is not Mode.GUIDED:
-            self.text(Severity.WARNING, "Target ignored: not in GUIDED", limit=True)
+            self.text(Severity.WARNING, f"{TARGET_REFUSED}not in GUIDED", limit=True)
             return
         pose = self.pose()
         if pose is None or not self._enter_mode():
-            self.text(Severity.WARNING, "Target refused: no fresh sim-link state", limit=True)
+            self.text(Severity.WARNING, f"{TARGET_REFUSED}no fresh sim-link state", limit=True)
             return
         if isinstance(msg, SetPositionTargetLocalNed):
             target = local_position_target(msg, pose.position_ned_m, pose.q, self.settings.limits)
@@ -713,7 +744,7 @@ class Autopilot:
         else:
             target = attitude_target(msg, self.settings.limits)
         if isinstance(target, Rejected):
-            self.text(Severity.WARNING, target.reason, limit=True)
+            self.text(Severity.WARNING, f"{TARGET_REFUSED}{target.reason}", limit=True)
             return
         if isinstance(msg, SetAttitudeTarget):
             self.mode.set_attitude_target(target)
@@ -774,6 +805,7 @@ class Autopilot:
                 last_gcs_heartbeat_s=self.gcs_heartbeat_wall_s,
                 last_pilot_s=last_pilot,
                 last_target_s=self.target_wall_s,
+                target_moves=isinstance(self.mode, GuidedMode) and self._mode_entered and self.mode.target_moves,
             )
         )
         self.decision = d
@@ -782,7 +814,7 @@ class Autopilot:
         if d.set_mode is not None and self.state_fresh(now):
             self._set_mode(d.set_mode)
         if d.disarm:
-            self._disarm("Disarmed by failsafe")
+            self._disarm(f"Disarmed by failsafe: {d.disarm_reason}")
         if d.hold_target and isinstance(self.mode, GuidedMode) and self._mode_entered:
             self.mode.hold_last()
         if d.pilot_neutral:
@@ -889,6 +921,7 @@ class Autopilot:
             uid=AUTOPILOT_UID_BASE + self.settings.sysid,
             rawcommands_sent=self.rawcommands_sent,
             errors=self.errors,
+            last_failsafe=self.failsafes.last_triggered,
         )
 
     def _telemetry(self) -> None:

@@ -157,7 +157,8 @@ _ARDUSUB_DEFS = (
     _f("SURFACE_DEPTH", -10.0, -100.0, 0.0, "cm",
        "Depth reading at the surface (negative: above z=0); SURFACE mode target"),
     _i("ARMING_CHECK", _I32, int(ArmingCheck.ALL), 0, 2**31 - 1, "",
-       "Pre-arm checks bitmask: 1:All, 16:State estimate (sim link), 32:Parameters, 8192:System (ESCs)"),
+       "Pre-arm checks bitmask: 1:All, 16:State estimate (sim link), 32:Parameters, "
+       "64:GCS heartbeat (SYSID_MYGCS), 8192:System (ESCs)"),
     _i("SCHED_LOOP_RATE", _I16, 100, 10, 1000, "Hz", "Control loop rate"),
 )
 

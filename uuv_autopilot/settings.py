@@ -277,6 +277,7 @@ def failsafe_settings(p: ParamSnapshot) -> FailsafeSettings:
         pilot_timeout_s=float(p.get("FS_PILOT_TIMEOUT")),
         target_timeout_s=float(p.get("UUV_TGT_TIMEOUT")),
         state_timeout_s=float(p.get("UUV_SIM_TIMEOUT")),
+        gcs_sysid=int(p.get("SYSID_MYGCS")),
     )
 
 

@@ -66,6 +66,7 @@ class AutopilotSnapshot:
     uid: int
     rawcommands_sent: int
     errors: int
+    last_failsafe: Failsafe | None = None  # the failsafe that triggered last since boot
 
 
 def status(s: AutopilotSnapshot) -> tm.StatusSnapshot:
@@ -157,5 +158,6 @@ def status_line(s: AutopilotSnapshot) -> str:
         f"att_err_deg={att:.3f} loop_hz={s.clock.rate_hz:.1f} overruns={s.clock.overruns} "
         f"work_us={s.clock.work_mean_s * 1e6:.0f} rawcommands={s.rawcommands_sent} "
         f"errors={s.errors} failsafes={active or '-'} "
+        f"last_failsafe={s.last_failsafe.value if s.last_failsafe else '-'} "
         f"mission={s.mission_current.seq}/{s.mission_current.total}"
     )

@@ -17,8 +17,9 @@ omega_ff   body-rate feed-forward                          rad/s   body (FRD)
 
 Frame semantics, type_mask rules and the global frames are specified in
 :mod:`protocols.ardusub`. Each function returns a frozen target or a
-:class:`Rejected` whose ``reason`` fits one STATUSTEXT (<= 50 characters) and
-says what was wrong and what is allowed. Unused fields may hold anything
+:class:`Rejected` whose ``reason`` says what was wrong and what is allowed in
+at most 50 characters; the loop announces it after :data:`protocols.ardusub.TARGET_REFUSED`
+(a refused DO_REPOSITION after "Reposition refused: "). Unused fields may hold anything
 (NaN included); used fields must be finite.
 """
 
@@ -126,13 +127,13 @@ def _sample_time(time_boot_ms: int) -> float | None:
 def _check_position(p: Vec3, limits: TargetLimits, depth_only: bool) -> str | None:
     z = p[2]
     if z < limits.min_depth_m:
-        return f"Target depth {z:.1f} m above surface {limits.min_depth_m:.1f}"
+        return f"depth {z:.1f} m above surface {limits.min_depth_m:.1f}"
     if z > limits.max_depth_m:
-        return f"Target depth {z:.1f} m below max {limits.max_depth_m:.1f}"
+        return f"depth {z:.1f} m below max {limits.max_depth_m:.1f}"
     if not depth_only:
         r = math.hypot(p[0] - limits.center_ne_m[0], p[1] - limits.center_ne_m[1])
         if r > limits.max_horizontal_m:
-            return f"Target {r:.0f} m out, limit {limits.max_horizontal_m:.0f} m"
+            return f"{r:.0f} m out, limit {limits.max_horizontal_m:.0f} m"
     return None
 
 
@@ -141,12 +142,12 @@ def _motion_fields(fields: PositionFields, velocity: Vec3, accel: Vec3, to_ned: 
     velocity_ms = None
     if fields.velocity:
         if not is_finite(velocity):
-            return Rejected("Target vx/vy/vz is not finite")
+            return Rejected("vx/vy/vz is not finite")
         velocity_ms = velocity if to_ned is None else to_ned(velocity)
     accel_ms2 = None
     if fields.acceleration:
         if not is_finite(accel):
-            return Rejected("Target afx/afy/afz is not finite")
+            return Rejected("afx/afy/afz is not finite")
         accel_ms2 = accel if to_ned is None else to_ned(accel)
     return velocity_ms, accel_ms2
 
@@ -155,12 +156,12 @@ def _yaw_fields(fields: PositionFields, yaw: float, yaw_rate: float, to_absolute
     yaw_rad = None
     if fields.yaw:
         if not math.isfinite(yaw):
-            return Rejected("Target yaw is not finite")
+            return Rejected("yaw is not finite")
         yaw_rad = wrap_pi(yaw if to_absolute is None else to_absolute(yaw))
     yaw_rate_rads = None
     if fields.yaw_rate:
         if not math.isfinite(yaw_rate):
-            return Rejected("Target yaw_rate is not finite")
+            return Rejected("yaw_rate is not finite")
         yaw_rate_rads = yaw_rate
     return yaw_rad, yaw_rate_rads
 
@@ -181,12 +182,12 @@ def local_position_target(msg: SetPositionTargetLocalNed, here_ned_m: Vec3, q: Q
         p = msg.position
         if fields.depth_only:
             if not math.isfinite(p[2]):
-                return Rejected("Target z is not finite")
+                return Rejected("z is not finite")
             depth = local_frame_position(frame, (0.0, 0.0, p[2]), here, psi)[2]  # offset frames add the depth
             position = (here[0], here[1], depth)
         else:
             if not is_finite(p):
-                return Rejected("Target x/y/z is not finite")
+                return Rejected("x/y/z is not finite")
             position = local_frame_position(frame, p, here, psi)
         problem = _check_position(position, limits, fields.depth_only)
         if problem:
@@ -210,9 +211,9 @@ def _global_depth(frame: Frame, alt_m: float, origin: GlobalOrigin, home_alt_m: 
 
 def _check_latlon(lat_int: int, lon_int: int) -> str | None:
     if not -900000000 <= lat_int <= 900000000:
-        return f"Target lat {lat_int * 1e-7:.2f} outside -90..90 deg"
+        return f"lat {lat_int * 1e-7:.2f} outside -90..90 deg"
     if not -1800000000 <= lon_int <= 1800000000:
-        return f"Target lon {lon_int * 1e-7:.2f} outside -180..180"
+        return f"lon {lon_int * 1e-7:.2f} outside -180..180"
     return None
 
 
@@ -248,7 +249,7 @@ def global_position_target(
     position = None
     if fields.position:
         if not math.isfinite(msg.alt_m):
-            return Rejected("Target alt is not finite")
+            return Rejected("alt is not finite")
         z = _global_depth(frame, msg.alt_m, origin, home_alt_m)
         if fields.depth_only:
             position = (here_ned_m[0], here_ned_m[1], z)
@@ -306,7 +307,7 @@ def reposition_target(
     elif math.isfinite(cmd.z):
         z = _global_depth(frame, cmd.z, origin, home_alt_m)
     else:
-        return Rejected("Reposition alt is infinite: give m or NaN")
+        return Rejected("alt is infinite: give m or NaN")
     position = (x, y, z)
     problem = _check_position(position, limits, keep_horizontal)
     if problem:
@@ -317,7 +318,7 @@ def reposition_target(
     elif math.isfinite(yaw_deg):
         yaw_rad = wrap_pi(math.radians(yaw_deg))
     else:
-        return Rejected("Reposition yaw is infinite: give deg or NaN")
+        return Rejected("yaw is infinite: give deg or NaN")
     return GuidedPositionTarget(cmd.time_s, position, keep_horizontal, None, None, yaw_rad, None)
 
 
@@ -331,7 +332,7 @@ def attitude_target(msg: SetAttitudeTarget, limits: TargetLimits) -> GuidedAttit
     if isinstance(fields, str):
         return Rejected(fields)
     if not is_finite(msg.q):
-        return Rejected("Attitude quaternion is not finite")
+        return Rejected("quaternion is not finite")
     n = math.sqrt(sum(c * c for c in msg.q))
     if abs(n - 1.0) > QUAT_NORM_TOLERANCE:
         return Rejected(f"Quaternion norm {n:.3g}, must be 1+-{QUAT_NORM_TOLERANCE}")
@@ -339,11 +340,11 @@ def attitude_target(msg: SetAttitudeTarget, limits: TargetLimits) -> GuidedAttit
     used = (fields.roll_rate, fields.pitch_rate, fields.yaw_rate)
     rates = tuple(r if u else 0.0 for r, u in zip(msg.body_rates, used))
     if not is_finite(rates):
-        return Rejected("Attitude body rate is not finite")
+        return Rejected("body rate is not finite")
     depth_rate = None
     if fields.thrust:
         if not math.isfinite(msg.thrust):
-            return Rejected("Attitude thrust is not finite")
+            return Rejected("thrust is not finite")
         t = min(1.0, max(0.0, msg.thrust))
         if t > 0.5:
             depth_rate = -(t - 0.5) * 2.0 * limits.speed_up_ms

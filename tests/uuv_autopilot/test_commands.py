@@ -64,6 +64,18 @@ def test_arm_refusal_names_the_failed_check(arming, words):
     assert text.startswith("PreArm: ") and words in text
 
 
+def test_arm_refusal_with_the_gcs_failsafe_due_names_the_awaited_system_id():
+    lost = dataclasses.replace(GOOD, gcs_sysid=255, gcs_heartbeat_age_s=12.0, gcs_timeout_s=5.0)
+    out = handle_command(long(Cmd.COMPONENT_ARM_DISARM, 1.0), ctx(arming=lost))
+    assert out.result == Result.FAILED and out.texts[0][1] == "PreArm: MYGCS 255 heartbeat lost (SYSID_MYGCS)"
+    for fine in (dataclasses.replace(lost, gcs_heartbeat_age_s=1.0),  # heard within FS_GCS_TIMEOUT
+                 dataclasses.replace(lost, gcs_heartbeat_age_s=None),  # never heard: no GCS failsafe (ArduSub)
+                 dataclasses.replace(lost, gcs_timeout_s=None),  # FS_GCS_ENABLE 0
+                 dataclasses.replace(lost, arming_check=int(ArmingCheck.INS))):  # the RC (GCS) check is off
+        assert prearm_failure(fine) is None
+    assert "MYGCS 255" in prearm_failure(dataclasses.replace(lost, arming_check=int(ArmingCheck.RC)))
+
+
 def test_arming_check_bits_select_the_checks():
     no_escs = dataclasses.replace(GOOD, esc_alive=(False,), arming_check=int(ArmingCheck.INS))
     assert prearm_failure(no_escs) is None

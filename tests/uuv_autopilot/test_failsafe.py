@@ -72,7 +72,7 @@ def test_gcs_heartbeat_loss_acts_once_after_the_timeout(action, disarm, mode):
     assert not m.update(at(now_s=15.0, last_state_s=15.0)).active
     d = m.update(at(now_s=15.01, last_state_s=15.01))
     assert d.disarm == disarm and d.set_mode == mode and Failsafe.GCS in d.active
-    assert "GCS heartbeat lost" in texts(d)
+    assert "MYGCS: 255, heartbeat lost" in texts(d)
     later = m.update(at(now_s=16.0, last_state_s=16.0))
     assert not later.disarm and later.set_mode is None and Failsafe.GCS in later.active
     back = m.update(at(now_s=16.5, last_state_s=16.5, last_gcs_heartbeat_s=16.4))
@@ -89,7 +89,7 @@ def test_gcs_failsafe_waits_for_a_first_heartbeat_and_respects_disabled():
 def test_gcs_loss_while_disarmed_warns_but_does_not_trigger_until_armed():
     m = FailsafeMonitor()
     d = m.update(at(now_s=20.0, last_state_s=20.0, armed=False))
-    assert "GCS heartbeat lost" in texts(d) and not d.disarm and Failsafe.GCS not in d.active
+    assert "MYGCS: 255, heartbeat lost" in texts(d) and not d.disarm and Failsafe.GCS not in d.active
     armed = m.update(at(now_s=21.0, last_state_s=21.0))
     assert armed.disarm
 
@@ -99,7 +99,7 @@ def test_gcs_lost_warning_repeats_every_30_s():
     warnings = 0
     for k in range(0, 700):
         now = 16.0 + 0.1 * k
-        warnings += texts(m.update(at(now_s=now, last_state_s=now))).count("GCS heartbeat lost")
+        warnings += texts(m.update(at(now_s=now, last_state_s=now))).count("MYGCS: 255, heartbeat lost")
     assert warnings == 3  # at 16 s, 46 s and 76 s
 
 
@@ -120,15 +120,35 @@ def test_pilot_input_warn_only_and_not_in_guided():
     assert not guided.pilot_neutral and Failsafe.PILOT_INPUT not in guided.active
 
 
-def test_target_stream_loss_in_guided_holds_once():
+def test_a_moving_target_whose_stream_stops_is_held_once():
     m = FailsafeMonitor(FailsafeSettings(target_timeout_s=3.0))
-    assert not m.update(at(last_target_s=7.0)).hold_target
-    d = m.update(at(now_s=10.01, last_state_s=10.01, last_target_s=7.0))
+    assert not m.update(at(last_target_s=7.0, target_moves=True)).hold_target
+    d = m.update(at(now_s=10.01, last_state_s=10.01, last_target_s=7.0, target_moves=True))
     assert d.hold_target and Failsafe.TARGET in d.active and texts(d) == ["Failsafe: target stream lost, holding"]
-    again = m.update(at(now_s=11.0, last_state_s=11.0, last_target_s=7.0))
-    assert not again.hold_target and Failsafe.TARGET in again.active
+    # held: the target no longer moves, the failsafe stays active until a fresh target
+    again = m.update(at(now_s=11.0, last_state_s=11.0, last_target_s=7.0, target_moves=False))
+    assert not again.hold_target and Failsafe.TARGET in again.active and not again.announcements
     fresh = m.update(at(now_s=11.1, last_state_s=11.1, last_target_s=11.05))
     assert Failsafe.TARGET not in fresh.active
+
+
+def test_a_target_that_does_not_move_is_held_without_a_failsafe():
+    m = FailsafeMonitor(FailsafeSettings(target_timeout_s=3.0))
+    for now in (10.01, 20.0, 60.0):  # a one-shot goto, long after
+        d = m.update(at(now_s=now, last_state_s=now, last_gcs_heartbeat_s=now, last_target_s=7.0))
+        assert not d.hold_target and Failsafe.TARGET not in d.active and not d.announcements
+
+
+def test_a_disarming_failsafe_names_itself_and_the_awaited_gcs():
+    m = FailsafeMonitor(FailsafeSettings(gcs_timeout_s=5.0, gcs_sysid=245))
+    d = m.update(at(now_s=15.01, last_state_s=15.01))
+    assert d.disarm and d.disarm_reason == "MYGCS 245 heartbeat lost"
+    assert "MYGCS: 245, heartbeat lost" in texts(d) and m.last_triggered is Failsafe.GCS
+    stale = FailsafeMonitor().update(at(last_state_s=9.0))
+    assert stale.disarm and stale.disarm_reason == "sim-link state stale"
+    pilot = FailsafeMonitor().update(at(mode=Mode.MANUAL, pilot_mode=True, last_pilot_s=1.0))
+    assert pilot.disarm and pilot.disarm_reason == "lost manual control"
+    assert FailsafeMonitor().update(BASE).disarm_reason is None
 
 
 def test_settings_refuse_non_positive_timeouts():

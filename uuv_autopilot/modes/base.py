@@ -254,6 +254,12 @@ class TargetPose:
             override,
         )
 
+    @property
+    def moves(self) -> bool:
+        """The target moves on by itself: a velocity, acceleration or rate, or a trajectory being followed."""
+        motion = (self.v_t, self.a_t, self.j_t, self.omega_t, self.omega_t_dot, self.omega_t_ddot)
+        return self.follow_position or self.follow_attitude or any(c != 0.0 for v in motion for c in v)
+
     def advance(self, dt_s: float) -> None:
         """Move the target one period along its own velocity, acceleration, rate and angular acceleration."""
         self.advance_position(dt_s)

@@ -34,8 +34,9 @@ the mode's (the smallest arrival-minus-sample time: the least delayed
 sample) and each sample is moved on along its own motion by the delay it
 had beyond that, so consecutive samples join up.
 
-When the target stream stops (the failsafe tells the mode through
-:meth:`GuidedMode.hold_last`), every rate is zeroed: the last target is held.
+When the target stream stops while the target moves (:attr:`GuidedMode.target_moves`;
+the failsafe tells the mode through :meth:`GuidedMode.hold_last`), every rate is
+zeroed: the last target is held. A target that does not move is held as it is.
 The pilot sticks are ignored.
 """
 
@@ -175,6 +176,11 @@ class GuidedMode(FlightMode):
     @staticmethod
     def _sample_time(target) -> float:
         return target.sample_time_s if target.sample_time_s is not None else target.time_s
+
+    @property
+    def target_moves(self) -> bool:
+        """The target would run on without new targets: what the target-stream failsafe guards (failsafe.py)."""
+        return self.target.moves
 
     def hold_last(self) -> None:
         """The target stream stopped: keep the last target pose, stop every motion of it."""
