@@ -58,6 +58,7 @@ from sitl.thrusters import ThrusterReading
 from sitl.truth_log import TruthLogHeader, TruthLogWriter
 from uuv_autopilot.gnc.attitude import from_euler
 from uuv_autopilot.vehicles import load_vehicle
+from uuv_autopilot.vehicles.loader import vehicles_epilog
 
 log = logging.getLogger("uuv-plant")
 
@@ -340,9 +341,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="uuv-plant",
         description="The simulated UUV: 6-DOF physics, DroneCAN ESC nodes, ODOMETRY sim link.",
+        epilog=vehicles_epilog("uuv-plant", "--vehicle paper --clock lockstep --sim-port 14560 --log truth.csv"),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--vehicle", default="bluerov2_heavy",
-                   help="shipped vehicle name or a .toml path (default %(default)s)")
+                   help="shipped vehicle name or a .toml path (default %(default)s; the names are below)")
     p.add_argument("--physics-rate", type=_positive, default=400.0, metavar="HZ", help="physics rate (default 400)")
     p.add_argument("--odometry-rate", type=_positive, default=100.0, metavar="HZ",
                    help="ODOMETRY (sim-link) rate, divides the physics rate (default 100); "
@@ -376,6 +379,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="start position (m) and attitude (degrees); overrides --initial-depth")
     p.add_argument("--log", metavar="FILE", help="ground-truth log file (CSV, see sitl.truth_log)")
     p.add_argument("--log-dir", metavar="DIR", help="write the log to DIR/plant-YYYYmmdd-HHMMSS.csv")
+    p.add_argument("--log-rate", type=_positive, default=None, metavar="HZ",
+                   help="truth log rows per simulated second (default: every sim-link period)")
+    p.add_argument("--log-max-mb", type=_positive, default=None, metavar="MB",
+                   help="the truth log stops growing at MB (default: no cap)")
     p.add_argument("--esc-timeout", type=_positive, default=ESC_COMMAND_TIMEOUT_S, metavar="S",
                    help="ESC command timeout (sim time) and lockstep answer timeout (wall time), default 0.5")
     p.add_argument("--esc-status-rate", type=_positive, default=ESC_STATUS_RATE_HZ, metavar="HZ",
@@ -527,6 +534,8 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
                         odometry_rate_hz=args.odometry_rate, clock=args.clock, seed=args.seed,
                         model_error=args.model_error, command=shlex.join(["uuv-plant", *argv]),
                     ),
+                    min_period_s=1.0 / args.log_rate if args.log_rate else 0.0,
+                    max_bytes=None if args.log_max_mb is None else int(args.log_max_mb * 1e6),
                 )
             except OSError as ex:
                 raise ConfigError(f"cannot write the truth log {log_path}: {ex.strerror or ex}") from ex
@@ -580,6 +589,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         logging.getLogger("can").setLevel(logging.ERROR)
     try:
         return run(args, argv)
+    except KeyboardInterrupt:  # stopped while starting, before the clean-stop handler was in place
+        print("uuv-plant: interrupted while starting", file=sys.stderr)
+        return 130
     except ConfigError as ex:
         print(f"uuv-plant: error: {' '.join(str(ex).split())}", file=sys.stderr)
         return 2

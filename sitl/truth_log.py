@@ -26,11 +26,16 @@ stalled                         1 while lockstep waits in vain and thrust is zer
 Floats are written with ``repr`` (shortest round trip), so a lockstep run
 repeated with the same seed gives a byte-identical file. The writer flushes at
 least once per wall second and on close (the plant closes it on SIGINT/SIGTERM).
+It can thin the rows out (one at most every ``min_period_s`` of simulated
+time: ``--log-rate``) and stop at ``max_bytes`` (``--log-max-mb``; whole rows
+only, the stop logged once).
 """
 
 from __future__ import annotations
 
 import io
+import logging
+import math
 import os
 import time
 from collections.abc import Sequence
@@ -84,12 +89,20 @@ def column_names(n_thrusters: int) -> tuple[str, ...]:
 class TruthLogWriter:
     """Appends rows to a truth log file; ``close()`` flushes and is idempotent."""
 
-    def __init__(self, path: str | os.PathLike[str], header: TruthLogHeader, *, flush_period_s: float = 1.0) -> None:
+    def __init__(self, path: str | os.PathLike[str], header: TruthLogHeader, *, flush_period_s: float = 1.0,
+                 min_period_s: float = 0.0, max_bytes: int | None = None) -> None:
+        if not (min_period_s >= 0.0 and math.isfinite(min_period_s)):
+            raise ValueError(f"truth log period must be a finite number of seconds >= 0, got {min_period_s!r}")
         self.path = os.fspath(path)
         self._n = len(header.thrusters)
         self._file: io.TextIOBase | None = open(self.path, "w", encoding="utf-8", newline="\n")
-        self._file.write("\n".join(header.lines()) + "\n")
-        self._file.write(",".join(column_names(self._n)) + "\n")
+        head = "\n".join(header.lines()) + "\n" + ",".join(column_names(self._n)) + "\n"
+        self._file.write(head)
+        self.bytes_written = len(head)
+        self._min_period_s = min_period_s
+        self._last_time_s: float | None = None
+        self._max_bytes = max_bytes
+        self.full = False
         self._flush_period_s = flush_period_s
         self._last_flush = time.monotonic()
 
@@ -109,13 +122,24 @@ class TruthLogWriter:
                 f"truth log row needs 13 state values and {self._n} thrusts and commands; "
                 f"got {len(state)}, {len(thrust_n)}, {len(commands)}"
             )
+        # half a microsecond of slack: the times are sums of periods, 0.1 s is not exact in binary
+        if self.full or (self._last_time_s is not None and time_s - self._last_time_s < self._min_period_s - 5e-7):
+            return
         parts = [repr(float(time_s))]
         parts.extend(repr(float(v)) for v in state)
         parts.extend(repr(float(v)) for v in thrust_n)
         parts.extend(repr(float(v)) for v in commands)
         parts.append(str(int(rawcommands)))
         parts.append("1" if stalled else "0")
-        self._file.write(",".join(parts) + "\n")
+        row = ",".join(parts) + "\n"
+        if self._max_bytes is not None and self.bytes_written + len(row) > self._max_bytes:
+            self.full = True
+            logging.getLogger("uuv-plant").warning("truth log %s reached its cap of %.1f MB (--log-max-mb): no more rows",
+                                                   self.path, self._max_bytes / 1e6)
+            return
+        self._last_time_s = time_s
+        self.bytes_written += len(row)
+        self._file.write(row)
         now = time.monotonic()
         if now - self._last_flush >= self._flush_period_s:
             self._file.flush()

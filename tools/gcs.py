@@ -2,7 +2,10 @@
 
 One command per run, over :mod:`tools.gcs_client` (its connection module says
 how the link, signing and the vehicle's clock work): arm, disarm, mode, goto,
-attitude, param, watch, run (a scenario of :mod:`tools.scenarios`). This
+attitude, param, watch, run (a scenario of :mod:`tools.scenarios`), and
+``session start|stop|status``: a background ground station
+(:mod:`tools.gcs_client.session`) that keeps the vehicle's GCS heartbeat alive
+between commands, which then talk through it (unless --no-session). This
 module is the command line only: arguments, what each command prints, exit
 codes.
 
@@ -36,6 +39,7 @@ from tools.gcs_client import (
     parse_mode,
     watch,
 )
+from tools.gcs_client import session as sessions
 from uuv_autopilot.gnc.attitude import from_euler, normalize
 
 EXIT_OK, EXIT_REFUSED, EXIT_USAGE, EXIT_NO_VEHICLE = 0, 1, 2, 3
@@ -104,7 +108,12 @@ def _need_guided_armed(gcs: GcsClient, args) -> int | None:
               f"run `uuv-gcs mode GUIDED` first or pass --guided", file=sys.stderr)
         return EXIT_REFUSED
     if not hb.armed:
-        print("error: the vehicle is disarmed and would not move: run `uuv-gcs arm` first", file=sys.stderr)
+        why = gcs.state_text()
+        hint = ""
+        if why and "MYGCS" in why and args.session is None:
+            hint = " (`uuv-gcs session start` keeps the GCS heartbeat alive between commands)"
+        print(f"error: the vehicle is disarmed{f' ({why})' if why else ''} and would not move: "
+              f"run `uuv-gcs arm` first{hint}", file=sys.stderr)
         return EXIT_REFUSED
     return None
 
@@ -140,11 +149,16 @@ def _cmd_goto(gcs: GcsClient, args) -> int:
           f"{f', yaw {args.yaw:g} deg' if yaw is not None else ''}), tolerance {args.tolerance:g} m")
     result = goto(gcs, (args.n, args.e, args.d), yaw_rad=yaw, frame=frame, tolerance_m=args.tolerance,
                   timeout_s=args.timeout, rate_hz=args.rate, progress=progress)
-    _print_texts(result.statustexts)
+    _print_texts([t for t in result.statustexts if t.text != result.failure])
     if result.reached:
-        print(f"reached NED {_fmt_vec(result.target_ned_m)} m after {result.elapsed_s:.1f} s (vehicle time)")
+        print(f"reached: the vehicle is at NED {_fmt_vec(result.position_ned_m)} m, {result.distance_m:.2f} m from the "
+              f"target NED {_fmt_vec(result.target_ned_m)} m, after {result.elapsed_s:.1f} s (vehicle time)")
         return EXIT_OK
-    print(f"not reached within {args.timeout:g} s: {result.distance_m:.2f} m away", file=sys.stderr)
+    if result.failure is not None:
+        print(f"stopped: {result.failure}", file=sys.stderr)
+        return EXIT_REFUSED
+    print(f"not reached within {args.timeout:g} s: the vehicle is at NED {_fmt_vec(result.position_ned_m)} m, "
+          f"{result.distance_m:.2f} m from the target", file=sys.stderr)
     return EXIT_REFUSED
 
 
@@ -172,13 +186,18 @@ def _cmd_attitude(gcs: GcsClient, args) -> int:
           f"{f', hold {args.hold:g} s' if args.hold else ''}")
     result = hold_attitude(gcs, q, body_rates_rads=rates, tolerance_deg=args.tolerance, timeout_s=args.timeout,
                            hold_s=args.hold, rate_hz=args.rate, progress=progress)
-    _print_texts(result.statustexts)
+    _print_texts([t for t in result.statustexts if t.text != result.failure])
+    reached_at = result.reached_after_s
+    held = f", then held {result.elapsed_s - reached_at:.1f} s" if reached_at is not None else ""
     if result.reached:
-        print(f"attitude within {args.tolerance:g} deg (error {result.attitude_error_deg:.2f} deg) "
-              f"after {result.elapsed_s:.1f} s (vehicle time)")
+        print(f"attitude within {args.tolerance:g} deg after {reached_at:.1f} s{held} "
+              f"(error at the end {result.attitude_error_deg:.2f} deg; vehicle time)")
         return EXIT_OK
+    if result.failure is not None:
+        print(f"stopped: {result.failure}", file=sys.stderr)
+        return EXIT_REFUSED
     print(f"attitude not held within {args.tolerance:g} deg: error {result.attitude_error_deg:.1f} deg "
-          f"after {result.elapsed_s:.1f} s", file=sys.stderr)
+          f"after {result.elapsed_s:.1f} s{held}", file=sys.stderr)
     return EXIT_REFUSED
 
 
@@ -258,6 +277,41 @@ def _cmd_run(gcs: GcsClient, args) -> int:
     return EXIT_OK if result.completed else EXIT_REFUSED
 
 
+def _cmd_session(args) -> int:
+    """session start | stop | status (module docstring); no vehicle link of its own but start's check."""
+    running = sessions.find_session(args.connect)
+    if args.action == "status":
+        if running is None:
+            print(f"no uuv-gcs session for {args.connect}")
+            return EXIT_REFUSED
+        up = time.time() - running.started_unix_s
+        print(f"session pid {running.pid}: vehicle link {running.connect}, commands through 127.0.0.1:"
+              f"{running.relay_port}, system id {running.system_id}, up {up:.0f} s, log {running.log_path}")
+        return EXIT_OK
+    if args.action == "stop":
+        if running is None:
+            print(f"no uuv-gcs session for {args.connect}")
+            return EXIT_OK
+        sessions.stop_session(running)
+        print(f"session pid {running.pid} stopped: the vehicle's GCS failsafe counts from now")
+        return EXIT_OK
+    if running is not None:
+        print(f"session pid {running.pid} already runs for {running.connect}")
+        return EXIT_OK
+    info = sessions.start_session(args.connect, system_id=args.sysid, signing_key_path=args.signing_key)
+    try:
+        key = read_key_file(args.signing_key) if args.signing_key else None
+        with GcsClient(info.relay, system_id=args.sysid, signing_key=key) as gcs:
+            hb = gcs.wait_heartbeat(args.wait)
+    except BaseException:
+        sessions.stop_session(info)
+        raise
+    print(f"session pid {info.pid} started: vehicle {hb.system_id}/{hb.component_id} "
+          f"({hb.mode_name}, {'armed' if hb.armed else 'disarmed'}) on {info.connect}, heartbeat as system "
+          f"{info.system_id} every second until `uuv-gcs session stop`; later uuv-gcs commands talk through it")
+    return EXIT_OK
+
+
 def _scenario_list() -> str:
     from tools import scenarios
 
@@ -282,7 +336,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--retries", type=int, default=3, help="retries of a command or parameter request (default 3)")
     p.add_argument("--signing-key", default=None, metavar="FILE",
                    help="MAVLink 2 signing key file (32 bytes or 64 hex digits), as uuv-autopilot --signing-key")
+    p.add_argument("--no-session", action="store_true",
+                   help="talk to the vehicle directly even when a `uuv-gcs session` runs for --connect")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    se = sub.add_parser("session", help="start | stop | status: a background ground station that keeps the "
+                        "vehicle's GCS heartbeat alive between commands (they talk through it)")
+    se.add_argument("action", choices=("start", "stop", "status"))
 
     for name, text in (("arm", "arm the vehicle"), ("disarm", "disarm the vehicle")):
         a = sub.add_parser(name, help=text)
@@ -357,9 +417,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             parse_mode(args.name)
         except ValueError as ex:
             parser.error(str(ex))
+    args.session = None
     try:
+        if args.command == "session":
+            return _cmd_session(args)
+        if not args.no_session:
+            args.session = sessions.find_session(args.connect)
+        connect = args.session.relay if args.session is not None else args.connect
         key = read_key_file(args.signing_key) if args.signing_key else None
-        gcs = GcsClient(args.connect, system_id=args.sysid, reply_timeout_s=args.reply_timeout,
+        gcs = GcsClient(connect, system_id=args.sysid, reply_timeout_s=args.reply_timeout,
                         retries=args.retries, signing_key=key)
     except (ValueError, ConfigError) as ex:
         parser.error(str(ex))
@@ -368,7 +434,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_NO_VEHICLE
     try:
         hb = gcs.wait_heartbeat(args.wait)
-        print(f"vehicle {hb.system_id}/{hb.component_id}: {hb.mode_name}, {'armed' if hb.armed else 'disarmed'}",
+        via = f" (through uuv-gcs session pid {args.session.pid})" if args.session is not None else ""
+        print(f"vehicle {hb.system_id}/{hb.component_id}: {hb.mode_name}, {'armed' if hb.armed else 'disarmed'}{via}",
               flush=True)
         return _HANDLERS[args.command](gcs, args)
     except LinkError as ex:  # NoVehicleError among them

@@ -11,8 +11,17 @@ printed, and the other is stopped).
 Ground stations: the autopilot sends to UDP 127.0.0.1:14550 (--gcs-port),
 where QGroundControl listens by default and where
 ``mavproxy.py --master=udpin:127.0.0.1:14550`` or ``uuv-gcs ...`` connect.
-uuv-sim's own monitor and scenario ground station use further links on free
-ports, so 14550 stays free for the user.
+``--out udp:HOST:PORT`` (repeatable, as ArduPilot SITL's --out) adds outputs
+for more ground stations (``udpin:HOST:PORT``: the autopilot listens there
+instead). uuv-sim's own monitor and scenario ground station use further
+links on free ports, so 14550 stays free for the user; the autopilot has
+MAX_GCS_LINKS links in all. The vehicle is checked before anything starts.
+
+Logs: the controller and truth logs get --log-rate rows per simulated second
+(default DEFAULT_LOG_RATE_HZ, every control period with --scenario, whose
+reports read them; 0: every period), --log-max-mb caps the folder; the
+status line shows its size and the last failsafe announced, and the end of a
+run how much it grew per minute.
 
 ``--scenario robustness`` is a matrix of stacks rather than one: every case
 of tools.robustness (nominal, a current, model error, a failed thruster)
@@ -59,11 +68,16 @@ from protocols.canbus import vcan_present
 from protocols.errors import ConfigError, UuvError
 from protocols.home import DEFAULT_HOME, home_argument
 from tools.stack import DEFAULT_GCS_LINK, BusChoice, Stack, StackConfig, StackError, free_udp_port
+from uuv_autopilot.gcs_link import LinkSpec
+from uuv_autopilot.params import MAX_GCS_LINKS
+from uuv_autopilot.vehicles import load_vehicle
+from uuv_autopilot.vehicles.loader import vehicles_epilog
 
 SCENARIO_NAMES = ("paper", "steps", "roll180", "lawnmower", "robustness")
 STATUS_PERIOD_S = 1.0
 TAIL_STREAM_PERIODS = 3.0  # a scenario's stack runs on this long (vehicle time) after its last target
 HEALTH_TIMEOUT_S = 60.0
+DEFAULT_LOG_RATE_HZ = 10.0  # rows per simulated second of an interactive run's controller and truth logs
 def default_log_dir(base: str = "runs") -> Path:
     """./runs/YYYYmmdd-HHMMSS (with -2, -3 ... when that exists already)."""
     stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
@@ -80,6 +94,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="uuv-sim",
         description="Run the whole UUV stack: uuv-plant + uuv-autopilot on one CAN bus; a ground station "
         "connects on UDP 14550.",
+        epilog=vehicles_epilog("uuv-sim", "--vehicle paper --clock lockstep --out udp:127.0.0.1:14551"),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--vehicle", default=None,
                    help="shipped vehicle name or .toml path (default bluerov2_heavy; paper for --scenario paper)")
@@ -98,6 +114,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--physics-rate", type=float, metavar="HZ",
                    help="plant physics rate (default: the smallest multiple of --rate >= 400)")
     p.add_argument("--log-dir", metavar="DIR", help="log folder (default ./runs/YYYYmmdd-HHMMSS)")
+    p.add_argument("--log-rate", type=float, metavar="HZ",
+                   help=f"controller and truth log rows per simulated second (default {DEFAULT_LOG_RATE_HZ:g}; "
+                   "with --scenario every control period; 0: every period)")
+    p.add_argument("--log-max-mb", type=float, metavar="MB",
+                   help="the log folder stops growing at about MB: the logs stop, the run goes on (default: no cap)")
     p.add_argument("--params", metavar="FILE",
                    help="autopilot parameter file to keep across runs (default: a fresh one in the log folder)")
     p.add_argument("--mission", metavar="FILE",
@@ -107,6 +128,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "the Trondheimsfjord off Munkholmen, sea level, heading north)")
     p.add_argument("--gcs-port", type=int, default=14550, metavar="PORT",
                    help="UDP port on 127.0.0.1 the autopilot sends to for your ground station (default 14550)")
+    p.add_argument("--out", action="append", default=[], metavar="udp:HOST:PORT",
+                   help="one more MAVLink output for another ground station, as ArduPilot SITL's --out "
+                   "(udpin:HOST:PORT: the autopilot listens there); repeatable")
     p.add_argument("--sim-port", type=int, default=0, metavar="PORT",
                    help="sim-link (ODOMETRY) UDP port (default: a free one)")
     p.add_argument("--scenario", choices=SCENARIO_NAMES, help="fly a scripted scenario, then stop")
@@ -150,6 +174,29 @@ def plant_fault_args(args: argparse.Namespace) -> list[str]:
     return out + list(args.plant_arg)
 
 
+def out_links(texts: Sequence[str], scenario: bool) -> tuple[str, ...]:
+    """The autopilot's --gcs links of --out: udp:/udpout:HOST:PORT sends there, udpin:HOST:PORT listens."""
+    links = []
+    for text in texts:
+        mode, _, rest = text.partition(":")
+        try:
+            if mode in ("udp", "udpout"):
+                links.append(str(LinkSpec.parse(f"udpout:{rest}")))
+            elif mode == "udpin":
+                links.append(str(LinkSpec.parse(text)))
+            else:
+                raise ConfigError(mode)
+        except ConfigError:
+            raise ConfigError(f"--out {text}: expected udp:HOST:PORT (the autopilot sends there, as ArduPilot SITL's "
+                              "--out), e.g. udp:127.0.0.1:14551, or udpin:HOST:PORT") from None
+    room = MAX_GCS_LINKS - 2 - (1 if scenario else 0)  # yours on --gcs-port, the monitor, the scenario's
+    if len(links) > room:
+        raise ConfigError(f"{len(links)} --out given; at most {room}{' with --scenario' if scenario else ''}: the "
+                          f"autopilot has {MAX_GCS_LINKS} GCS links, one is --gcs-port's and uuv-sim's monitor "
+                          f"takes one{', its scenario another' if scenario else ''}")
+    return tuple(links)
+
+
 def check_bus(bus: BusChoice) -> None:
     """A SocketCAN interface that does not exist is named before anything starts."""
     if bus.interface == "socketcan" and not vcan_present(bus.channel):
@@ -164,7 +211,14 @@ def config_from_args(args: argparse.Namespace) -> StackConfig:
     if not (args.rate > 0 and math.isfinite(args.rate)):
         raise ConfigError(f"--rate {args.rate}: expected a number of Hz > 0")
     vehicle = args.vehicle or ("paper" if args.scenario == "paper" else "bluerov2_heavy")
+    load_vehicle(vehicle)  # an unknown name or a broken file is told before anything starts
     duration = None if args.scenario else args.duration
+    outs = out_links(args.out, bool(args.scenario))
+    log_rate = args.log_rate if args.log_rate is not None else (None if args.scenario else DEFAULT_LOG_RATE_HZ)
+    if log_rate is not None and not (log_rate >= 0.0 and math.isfinite(log_rate)):
+        raise ConfigError(f"--log-rate {log_rate:g}: expected a finite number of Hz >= 0 (0: every control period)")
+    if args.log_max_mb is not None and not (args.log_max_mb > 0.0 and math.isfinite(args.log_max_mb)):
+        raise ConfigError(f"--log-max-mb {args.log_max_mb:g}: expected a finite number of MB > 0")
     bus = BusChoice.parse(args.bus, port=args.can_port)
     check_bus(bus)
     speed = args.speed
@@ -182,7 +236,7 @@ def config_from_args(args: argparse.Namespace) -> StackConfig:
         physics_rate_hz=args.physics_rate,
         bus=bus,
         sim_port=args.sim_port,
-        gcs_links=(f"udpout:127.0.0.1:{args.gcs_port}",) if args.gcs_port else (DEFAULT_GCS_LINK,),
+        gcs_links=((f"udpout:127.0.0.1:{args.gcs_port}",) if args.gcs_port else (DEFAULT_GCS_LINK,)) + outs,
         params_path=Path(args.params) if args.params else None,
         mission_path=Path(args.mission) if args.mission else None,
         home=args.home,
@@ -192,21 +246,28 @@ def config_from_args(args: argparse.Namespace) -> StackConfig:
         plant_args=tuple(plant_fault_args(args)),
         autopilot_args=tuple(args.autopilot_arg),
         record_can=args.record_can,
+        log_rate_hz=log_rate or None,
+        log_max_mb=args.log_max_mb,
     )
 
 
-def banner(stack: Stack, gcs_port: int) -> str:
+def banner(stack: Stack, gcs_port: int, outs: Sequence[str] = ()) -> str:
     c = stack.config
+    rate = "every control period" if c.log_rate_hz is None else f"{c.log_rate_hz:g} rows/s"
+    cap = f", stop at {c.log_max_mb:g} MB" if c.log_max_mb is not None else ""
+    extra = "".join(f", {o.removeprefix('udpout:')}" if o.startswith("udpout:") else f", listening on {o[6:]}"
+                    for o in outs)
+    gcs = "uuv-gcs" if gcs_port == 14550 else f"uuv-gcs --connect udpin:127.0.0.1:{gcs_port}"
     return "\n".join((
         f"uuv-sim: {c.vehicle}, {c.clock} clock at {c.rate_hz:g} Hz, CAN {c.bus.describe()}, "
         f"sim link UDP {c.sim_port}",
-        f"uuv-sim: logs in {stack.log_dir}/",
-        f"uuv-sim: ready. Ground stations connect on UDP 127.0.0.1:{gcs_port} (the autopilot sends there):",
+        f"uuv-sim: logs in {stack.log_dir}/ (controller and truth logs {rate}{cap})",
+        f"uuv-sim: ready. The autopilot sends MAVLink to UDP 127.0.0.1:{gcs_port}{extra}; a ground station there:",
         "    QGroundControl: starts listening on UDP 14550 by default" if gcs_port == 14550
         else f"    QGroundControl: add a UDP comm link on port {gcs_port}",
         f"    MAVProxy:       mavproxy.py --master=udpin:127.0.0.1:{gcs_port}",
-        f"    uuv-gcs:        uuv-gcs{'' if gcs_port == 14550 else f' --connect udpin:127.0.0.1:{gcs_port}'} "
-        "mode GUIDED && uuv-gcs arm && uuv-gcs goto 2 0 3",
+        f"    uuv-gcs:        {gcs} session start   (keeps the GCS heartbeat between commands), then",
+        f"                    {gcs} mode GUIDED; {gcs} arm; {gcs} goto 2 0 3   ({gcs} session stop at the end)",
         "uuv-sim: Ctrl-C stops both processes",
     ))
 
@@ -475,7 +536,8 @@ def run(args: argparse.Namespace) -> int:
                 print(f"uuv-sim: {stack.not_healthy_reason(HEALTH_TIMEOUT_S)}", file=sys.stderr)
                 return 1
             stack.poll_monitor(0.1)
-        print(banner(stack, args.gcs_port), flush=True)
+        print(banner(stack, args.gcs_port, config.gcs_links[1:len(config.gcs_links) - (1 if scenario else 0)]),
+              flush=True)
         worker = None
         if scenario is not None:
             worker = _ScenarioThread(scenario_port, scenario, args.depth,
@@ -518,8 +580,16 @@ def run(args: argparse.Namespace) -> int:
                   file=sys.stdout if clean else sys.stderr)
     if finished is not None:
         status = _finish_scenario(stack, finished, scenario, args.rate)
-    print(f"uuv-sim: logs in {stack.log_dir}/", flush=True)
+    print(f"uuv-sim: logs in {stack.log_dir}/ ({log_growth(stack)})", flush=True)
     return status
+
+
+def log_growth(stack: Stack) -> str:
+    """What the log folder holds and how fast it grew over the run's wall time (uuv-sim's measure of it)."""
+    size = stack.log_bytes()
+    wall = stack.status().wall_s
+    per_minute = f", {size / 1e6 / (wall / 60.0):.2f} MB per minute over {wall:.0f} s" if wall > 0.0 else ""
+    return f"{size / 1e6:.1f} MB{per_minute}"
 
 
 def _finish_scenario(stack: Stack, worker: _ScenarioThread, scenario, rate_hz: float) -> int:

@@ -28,7 +28,15 @@ dies. Their stdout and stderr go to files in the log folder.
 
 Sim time. In lockstep the autopilot's telemetry runs on the wall clock, so
 the launcher reads simulation time from the last row of the plant's truth
-log (flushed at least once per wall second).
+log (flushed at least once per wall second); with a log cap (which may stop
+the truth log) it reads the autopilot's time_boot_ms instead.
+
+Logs. ``log_rate_hz`` thins the controller and truth logs out to that many
+rows per simulated second (None: every period); ``log_max_mb`` caps the
+folder: the autopilot's controller log and tlog stop at
+:data:`AUTOPILOT_LOG_SHARE` of it, the truth log at the rest.
+:meth:`Stack.log_bytes` is what the folder holds. The monitor keeps the last
+"Failsafe: ..." STATUSTEXT it heard (:attr:`StackStatus.last_failsafe`).
 
 Log folder (``StackConfig.log_dir``)::
 
@@ -68,6 +76,8 @@ HEALTH_BITS = int(Sensor.AHRS | Sensor.MOTOR_OUTPUTS)
 DEFAULT_PHYSICS_RATE_HZ = 400.0
 STDERR_TAIL_LINES = 8
 _PR_SET_PDEATHSIG = 1
+AUTOPILOT_LOG_SHARE = 2.0 / 3.0  # of log_max_mb: the controller log and the tlog grow about twice the truth log
+FAILSAFE_PREFIX = "Failsafe: "
 
 
 class StackError(UuvError):
@@ -162,6 +172,8 @@ class StackConfig:
     params: tuple[tuple[str, float], ...] = ()  # written into the parameter file before the autopilot starts
     controller_log: bool = True
     tlog: bool = True
+    log_rate_hz: float | None = None  # controller and truth log rows per simulated second; None: every period
+    log_max_mb: float | None = None  # the log folder's cap; None: none
 
     def __post_init__(self) -> None:
         if self.clock not in ("lockstep", "realtime"):
@@ -173,6 +185,9 @@ class StackConfig:
                 raise ConfigError("a speed limit applies to the lockstep clock only (real time runs at 1x)")
             if not (self.max_speed > 0.0 and math.isfinite(self.max_speed)):
                 raise ConfigError(f"speed limit must be a finite factor > 0, got {self.max_speed!r}")
+        for name, value in (("log rate", self.log_rate_hz), ("log cap", self.log_max_mb)):
+            if value is not None and not (value > 0.0 and math.isfinite(value)):
+                raise ConfigError(f"{name} must be a finite number > 0 (Hz, MB), got {value!r}")
 
     def physics_rate(self) -> float:
         """The plant's physics rate: given, or the smallest whole multiple of the control rate >= 400 Hz."""
@@ -217,6 +232,8 @@ class StackStatus:
     tracking_error_m: float | None
     attitude_error_deg: float | None
     loop_hz: float | None
+    log_bytes: int | None = None  # what the log folder holds
+    last_failsafe: tuple[float | None, str] | None = None  # (vehicle time, what) of the last failsafe announced
 
     def line(self) -> str:
         """The one-line status uuv-sim prints."""
@@ -234,6 +251,9 @@ class StackStatus:
             f"pos={vec(self.position_ned_m, '{:.2f}')} m rpy={vec(self.euler_deg, '{:.0f}')} deg "
             f"trk={num(self.tracking_error_m, '{:.3f}')} m att={num(self.attitude_error_deg, '{:.1f}')} deg "
             f"loop={num(self.loop_hz, '{:.0f}')} Hz"
+            + ("" if self.log_bytes is None else f" log={self.log_bytes / 1e6:.1f} MB")
+            + ("" if self.last_failsafe is None else
+               f" last failsafe (t={num(self.last_failsafe[0], '{:.0f}')}s): {self.last_failsafe[1]}")
         )
 
 
@@ -347,6 +367,7 @@ class Stack:
         self.monitor = None  # tools.gcs_client.VehicleConnection, opened by start()
         self.plant_starts = 0
         self.started_wall_s: float | None = None
+        self.last_failsafe: tuple[float | None, str] | None = None
         self._rtf_mark: tuple[float, float | None] = (0.0, None)
 
     # -- paths and command lines
@@ -396,6 +417,10 @@ class Stack:
         ]
         if c.duration_s is not None:
             args += ["--duration", f"{c.duration_s:g}"]
+        if c.log_rate_hz is not None:
+            args += ["--log-rate", repr(c.log_rate_hz)]
+        if c.log_max_mb is not None:
+            args += ["--log-max-mb", repr(c.log_max_mb * (1.0 - AUTOPILOT_LOG_SHARE))]
         if c.max_speed is not None:
             args += ["--max-speed", repr(c.max_speed)]
         return args + list(c.plant_args) + list(extra)
@@ -413,6 +438,10 @@ class Stack:
             args += ["--log", str(self.controller_log_path)]
         if c.record_can:
             args += ["--can-log", str(self.can_log_path)]
+        if c.log_rate_hz is not None:
+            args += ["--log-rate", repr(c.log_rate_hz)]
+        if c.log_max_mb is not None:
+            args += ["--log-max-mb", repr(c.log_max_mb * AUTOPILOT_LOG_SHARE)]
         return args + list(c.autopilot_args)
 
     # -- life cycle
@@ -486,6 +515,21 @@ class Stack:
     def poll_monitor(self, timeout_s: float = 0.0) -> None:
         if self.monitor is not None:
             self.monitor.poll(timeout_s)
+            for text in self.monitor.take_statustexts():
+                if text.text.startswith(FAILSAFE_PREFIX):
+                    self.last_failsafe = (self.monitor.vehicle_time_s, text.text.removeprefix(FAILSAFE_PREFIX))
+
+    def log_bytes(self) -> int:
+        """What the log folder holds now (its files, not its subfolders)."""
+        total = 0
+        with os.scandir(self.log_dir) as entries:
+            for entry in entries:
+                try:
+                    if entry.is_file():
+                        total += entry.stat().st_size
+                except OSError:
+                    continue  # removed while we looked
+        return total
 
     def healthy(self) -> bool:
         """The autopilot's last SYS_STATUS says: sim-link state fresh and every ESC alive."""
@@ -530,7 +574,10 @@ class Stack:
         tel = self.monitor.telemetry() if self.monitor is not None else None
         hb = tel.heartbeat if tel is not None else None
         named: dict[str, float] = dict(tel.named_values) if tel is not None else {}
-        sim_t = last_truth_time_s(self.truth_log_path()) if self.plant_starts else None
+        if self.config.log_max_mb is not None:  # the truth log may have stopped at its cap
+            sim_t = tel.vehicle_time_s if tel is not None else None
+        else:
+            sim_t = last_truth_time_s(self.truth_log_path()) if self.plant_starts else None
         rtf = None
         if sim_t is not None:
             w0, s0 = self._rtf_mark
@@ -549,6 +596,8 @@ class Stack:
             tracking_error_m=named.get("TRK_ERR"),
             attitude_error_deg=named.get("ATT_ERR"),
             loop_hz=named.get("LOOP_HZ"),
+            log_bytes=self.log_bytes(),
+            last_failsafe=self.last_failsafe,
         )
 
     def stop(self, timeout_s: float = 5.0) -> tuple[ProcessExit, ...]:

@@ -35,6 +35,7 @@ import numpy as np
 
 from uuv_autopilot.csv_log import read_commented_csv, starts_with
 from uuv_autopilot.gnc.controller import ControllerOutput, ControllerState
+from uuv_autopilot.log_budget import LogBudget
 
 MAGIC = "# uuv-autopilot controller log v1"
 
@@ -56,19 +57,34 @@ def columns(n_thrusters: int, theta_names: Sequence[str], extra: Sequence[str] =
 
 
 class ControllerLogWriter:
-    """Appends one row per control period; ``close()`` is idempotent."""
+    """Appends one row per control period; ``close()`` is idempotent.
+
+    min_period_s thins the rows out (one at most every min_period_s of the log's time: ``--log-rate``);
+    budget caps the bytes (:class:`~uuv_autopilot.log_budget.LogBudget`, ``--log-max-mb``).
+    """
 
     def __init__(self, path: str | os.PathLike, *, n_thrusters: int, theta_names: Sequence[str] = (),
-                 extra: Sequence[str] = (), metadata: Mapping[str, str] | None = None):
+                 extra: Sequence[str] = (), metadata: Mapping[str, str] | None = None, min_period_s: float = 0.0,
+                 budget: LogBudget | None = None):
+        if not (min_period_s >= 0.0 and math.isfinite(min_period_s)):
+            raise ValueError(f"controller log period must be a finite number of seconds >= 0, got {min_period_s!r}")
         self.path = os.fspath(path)
         self._extra = tuple(extra)
         self._n_thrusters = n_thrusters
         self._theta_names = tuple(theta_names)
+        self._min_period_s = min_period_s
+        self._last_time_s: float | None = None
+        self._budget = budget if budget is not None else LogBudget()
         self._file: TextIO | None = open(self.path, "w", newline="", encoding="utf-8")
-        self._file.write(MAGIC + "\n")
-        for key, value in (metadata or {}).items():
-            self._file.write(f"# {key}: {value}\n")
-        self._file.write(",".join(columns(n_thrusters, self._theta_names, self._extra)) + "\n")
+        head = [MAGIC] + [f"# {key}: {value}" for key, value in (metadata or {}).items()]
+        head.append(",".join(columns(n_thrusters, self._theta_names, self._extra)))
+        header = "\n".join(head) + "\n"
+        self._budget.charge(len(header))
+        self._file.write(header)
+
+    def _put(self, text: str) -> None:
+        if self._budget.take(len(text), f"controller log {self.path}"):
+            self._file.write(text)
 
     def write(self, *, time_s: float, position_m: Sequence[float], q: Sequence[float], nu: Sequence[float],
               state: ControllerState, output: ControllerOutput, V45: float = math.nan,
@@ -76,6 +92,10 @@ class ControllerLogWriter:
         """One row: the measured state, the reference the law used (``state``) and its output."""
         if self._file is None:
             raise ValueError(f"controller log {self.path} is closed")
+        # half a microsecond of slack: the times are sums of periods, 0.1 s is not exact in binary
+        if self._last_time_s is not None and time_s - self._last_time_s < self._min_period_s - 5e-7:
+            return
+        self._last_time_s = time_s
         pr, ar, tr = state.position_ref, state.attitude_ref, output.tracking
         thrust = output.thrust_n if output.thrust_n else (math.nan,) * self._n_thrusters
         theta = output.theta_hat
@@ -88,7 +108,7 @@ class ControllerLogWriter:
                + tuple(tr.e) + (tr.error_angle_rad,) + tuple(tr.s)
                + tuple(output.tau_demanded) + tuple(output.tau_achieved) + (sat, int(output.adaptation_frozen))
                + tuple(thrust) + tuple(theta) + (output.V, V45) + tuple(extra))
-        self._file.write(",".join(map(repr, row)) + "\n")
+        self._put(",".join(map(repr, row)) + "\n")
 
     def flush(self) -> None:
         if self._file is not None:

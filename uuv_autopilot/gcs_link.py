@@ -45,6 +45,7 @@ from protocols.ardusub import MAV_COMP_ID_AUTOPILOT1, UNSIGNED_ACCEPTED
 from protocols.errors import ConfigError, LinkError, ProtocolError
 from protocols.mavlink_signing import read_key_file, signing_timestamp_now
 from uuv_autopilot.atomic_file import atomic_write
+from uuv_autopilot.log_budget import LogBudget
 from uuv_autopilot.mavlink_messages import Inbound, SetupSigning, Source, addressed_to, translate
 from uuv_autopilot.mission.messages import translate as translate_mission
 
@@ -156,17 +157,22 @@ class _MAVLink(mavlink.MAVLink):
 class TlogWriter:
     """MAVProxy .tlog: per packet, big-endian uint64 wall-clock microseconds, then the packet."""
 
-    def __init__(self, path: Path | str, wall_clock: Clock = time.time, flush_interval_s: float = 1.0) -> None:
+    def __init__(self, path: Path | str, wall_clock: Clock = time.time, flush_interval_s: float = 1.0,
+                 budget: LogBudget | None = None) -> None:
         try:
             self._file: BinaryIO | None = open(path, "ab")
         except OSError as ex:
             raise LinkError(f"cannot open telemetry log {path}: {ex}") from ex
+        self._what = f"telemetry log {path}"
+        self._budget = budget if budget is not None else LogBudget()
         self._wall_clock = wall_clock
         self._flush_interval_s = flush_interval_s
         self._last_flush = wall_clock()
 
     def write(self, packet: bytes) -> None:
         if self._file is None:
+            return
+        if not self._budget.take(8 + len(packet), self._what):
             return
         now = self._wall_clock()
         self._file.write(struct.pack(">Q", int(now * 1e6)) + packet)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import os
 import signal
 import sys
@@ -39,6 +40,7 @@ from uuv_autopilot.controller_log import ControllerLogWriter
 from uuv_autopilot.gcs_link import DEFAULT_GCS_LINK, LinkSpec, Signing
 from uuv_autopilot.gnc.geo import GlobalOrigin
 from uuv_autopilot.gnc.regressor import ALL_GROUPS
+from uuv_autopilot.log_budget import LogBudget
 from uuv_autopilot.loop import Autopilot
 from uuv_autopilot.mavlink_gcs import GroundStation
 from uuv_autopilot.mission.store import MissionStore
@@ -47,6 +49,7 @@ from uuv_autopilot.params import MAX_GCS_LINKS, ParamStore
 from uuv_autopilot.settings import VehicleContext, param_defs_for
 from uuv_autopilot.sim_link import SimLinkReceiver
 from uuv_autopilot.vehicles import load_vehicle
+from uuv_autopilot.vehicles.loader import vehicles_epilog
 
 log = logging.getLogger("uuv-autopilot")
 
@@ -88,14 +91,36 @@ def _port(text: str) -> int:
     return value
 
 
+def _log_rate(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of Hz (0: every control period)") from None
+    if not (value >= 0.0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"log rate {text} must be a finite number of Hz >= 0 (0: every period)")
+    return value
+
+
+def _megabytes(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of megabytes") from None
+    if not (value > 0.0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"log cap {text} must be a finite number of MB > 0")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="uuv-autopilot",
         description="Adaptive unit-quaternion 6-DOF UUV autopilot speaking MAVLink (ArduSub-compatible) "
         "and DroneCAN (thrusters).",
+        epilog=vehicles_epilog("uuv-autopilot", "--vehicle paper --clock lockstep --gcs udpout:127.0.0.1:14550"),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--vehicle", default="bluerov2_heavy",
-                   help="shipped vehicle name or a .toml path (default %(default)s)")
+                   help="shipped vehicle name or a .toml path (default %(default)s; the names are below)")
     p.add_argument("--gcs", action="append", metavar="udpout:HOST:PORT|udpin:HOST:PORT",
                    help=f"a ground-station link; repeat for more (default {DEFAULT_GCS_LINK})")
     p.add_argument("--sim-port", type=_port, default=DEFAULT_SIM_PORT,
@@ -112,7 +137,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"global origin and home, as ArduPilot SITL's --home (default {DEFAULT_HOME.flag()})")
     p.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key file (32 bytes or 64 hex digits)")
     p.add_argument("--tlog", metavar="FILE", help="telemetry log of the GCS links (MAVProxy .tlog)")
-    p.add_argument("--log", metavar="FILE", help="controller log, one CSV row per control period")
+    p.add_argument("--log", metavar="FILE", help="controller log, one CSV row per control period (see --log-rate)")
+    p.add_argument("--log-rate", type=_log_rate, default=0.0, metavar="HZ",
+                   help="controller log rows per second of the control clock (default 0: every control period)")
+    p.add_argument("--log-max-mb", type=_megabytes, default=None, metavar="MB",
+                   help="the controller log and the --tlog together stop growing at MB (default: no cap)")
     add_bus_arguments(p)
     p.add_argument("--node-id", type=int, default=AUTOPILOT_NODE_ID, help="DroneCAN node id (default %(default)s)")
     p.add_argument("--sysid", type=int, help="MAVLink system id for this run (overrides SYSID_THISMAV, not saved)")
@@ -163,7 +192,8 @@ def run(args: argparse.Namespace) -> int:
         specs = [LinkSpec.parse(text) for text in (args.gcs or [DEFAULT_GCS_LINK])]
         if len(specs) > MAX_GCS_LINKS:
             raise ConfigError(f"{len(specs)} --gcs links given; at most {MAX_GCS_LINKS} (SR0_..SR{MAX_GCS_LINKS - 1}_)")
-        gcs = GroundStation(specs, params, 0.0, signing=signing, tlog_path=args.tlog)
+        budget = LogBudget(None if args.log_max_mb is None else int(args.log_max_mb * 1e6))
+        gcs = GroundStation(specs, params, 0.0, signing=signing, tlog_path=args.tlog, log_budget=budget)
         res.add(gcs.close)
         sim = SimLinkReceiver(args.sim_port)
         res.add(sim.close)
@@ -191,7 +221,9 @@ def run(args: argparse.Namespace) -> int:
                 theta_names=tuple(n for g in ALL_GROUPS for n in g.parameter_names),
                 extra=("mode", "armed"),
                 metadata={"vehicle": vehicle.name, "clock": args.clock, "rate_hz": f"{rate:g}",
-                          "source": "uuv-autopilot"},
+                          "source": "uuv-autopilot",
+                          "log_rate_hz": f"{args.log_rate:g}" if args.log_rate else "every period"},
+                min_period_s=1.0 / args.log_rate if args.log_rate else 0.0, budget=budget,
             )
             autopilot.controller_log = writer
 
@@ -224,6 +256,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         logging.getLogger("can").setLevel(logging.ERROR)
     try:
         return run(args)
+    except KeyboardInterrupt:  # stopped while starting, before the clean-stop handler was in place
+        print("uuv-autopilot: interrupted while starting", file=sys.stderr)
+        return 130
     except ConfigError as ex:
         print(f"uuv-autopilot: error: {ex}", file=sys.stderr)
         return 2

@@ -33,6 +33,7 @@ from typing import Any
 
 from protocols.ardusub import MAV_COMP_ID_AUTOPILOT1, MsgId, Severity
 from uuv_autopilot.gcs_link import Clock, GcsLink, LinkSpec, LinkStats, Signing, TlogWriter
+from uuv_autopilot.log_budget import LogBudget
 from uuv_autopilot.mavlink_messages import (
     Inbound,
     ParamRequestList,
@@ -131,6 +132,7 @@ class GroundStation:
         *,
         signing: Signing | None = None,
         tlog_path: Path | str | None = None,
+        log_budget: LogBudget | None = None,
         wall_clock: Clock = time.time,
         component_id: int = MAV_COMP_ID_AUTOPILOT1,
     ) -> None:
@@ -139,7 +141,7 @@ class GroundStation:
                 f"give 1..{MAX_GCS_LINKS} GCS links (SR0_..SR{MAX_GCS_LINKS - 1}_ rates), got {len(specs)}")
         self.store = store
         self.signing = signing if signing is not None else Signing(wall_clock=wall_clock)
-        self.tlog = TlogWriter(tlog_path, wall_clock) if tlog_path is not None else None
+        self.tlog = TlogWriter(tlog_path, wall_clock, budget=log_budget) if tlog_path is not None else None
         self.params = ParamProtocol(store)
         system_id = store.get_int("SYSID_THISMAV")
         self.links: list[GcsLink] = []

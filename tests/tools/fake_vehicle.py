@@ -3,10 +3,14 @@ protocol and telemetry encoders on a real UDP socket, around toy kinematics.
 
 It runs in a thread. Its clock (time_boot_ms) runs ``speed`` times the wall clock, like
 a lockstep stack faster than real time. Commands: arm (refusable with a STATUSTEXT
-reason), DO_SET_MODE, SET_MESSAGE_INTERVAL; everything else UNSUPPORTED. In GUIDED and
-armed it moves toward the last position target at ``max_speed_ms`` and turns toward the
-last attitude target at ``max_rate_rads`` (vehicle time), or follows a target with
-velocity feed-forward exactly when ``follow_feed_forward`` is set.
+reason), DO_SET_MODE, SET_MESSAGE_INTERVAL, REQUEST_MESSAGE(STATUSTEXT) (answered with
+``state_text``, as the autopilot says why it is disarmed); everything else UNSUPPORTED.
+In GUIDED and armed it moves toward the last position target at ``max_speed_ms`` and
+turns toward the last attitude target at ``max_rate_rads`` (vehicle time), or follows a
+target with velocity feed-forward exactly when ``follow_feed_forward`` is set. A position
+target above the surface (z < 0) is refused as the autopilot refuses it (a
+"Target refused: ..." STATUSTEXT), and ``failsafe_at=(T, REASON)`` disarms it at vehicle
+time T with the autopilot's texts, as one of its failsafes would.
 """
 
 from __future__ import annotations
@@ -16,7 +20,17 @@ import threading
 import time
 from dataclasses import dataclass, field
 
-from protocols.ardusub import FORCE_ARM_MAGIC, Cmd, Frame, Mode, MsgId, Result, Severity
+from protocols.ardusub import (
+    FORCE_ARM_MAGIC,
+    STATE_TEXT_MESSAGE,
+    TARGET_REFUSED,
+    Cmd,
+    Frame,
+    Mode,
+    MsgId,
+    Result,
+    Severity,
+)
 from uuv_autopilot.gcs_link import GcsLink, Signing
 from uuv_autopilot.gnc.attitude import error_quaternion, integrate, normalize, to_axis_angle
 from uuv_autopilot.mavlink_messages import (
@@ -55,13 +69,14 @@ class FakeState:
     position_targets: list = field(default_factory=list)
     attitude_targets: list = field(default_factory=list)
     gcs_heartbeats: int = 0
+    state_text: str = "Disarmed since boot"
 
 
 class FakeVehicle:
     def __init__(self, gcs_port: int, *, speed: float = 1.0, refuse_arm: str | None = None,
                  drop_param_indices: tuple[int, ...] = (), max_speed_ms: float = 2.0, max_rate_rads: float = 2.0,
                  follow_feed_forward: bool = False, start_position=(0.0, 0.0, 0.0),
-                 signing_key: bytes | None = None) -> None:
+                 signing_key: bytes | None = None, failsafe_at: tuple[float, str] | None = None) -> None:
         self.link = GcsLink(f"udpout:127.0.0.1:{gcs_port}", signing=Signing(key=signing_key))
         self.speed = speed
         self.refuse_arm = refuse_arm
@@ -69,6 +84,7 @@ class FakeVehicle:
         self.max_speed_ms = max_speed_ms
         self.max_rate_rads = max_rate_rads
         self.follow_feed_forward = follow_feed_forward
+        self.failsafe_at = failsafe_at
         self.store = ParamStore()
         self.params = ParamProtocol(self.store)
         self.state = FakeState(position=tuple(start_position))
@@ -125,6 +141,9 @@ class FakeVehicle:
             s.mode = mode
             s.target_position, s.target_q = s.position, s.q
             self._ack(msg, Result.ACCEPTED)
+        elif msg.command == Cmd.REQUEST_MESSAGE and int(msg.params[0]) == STATE_TEXT_MESSAGE:
+            self._text(Severity.INFO, s.state_text)
+            self._ack(msg, Result.ACCEPTED)
         elif msg.command == Cmd.SET_MESSAGE_INTERVAL:
             interval_us = msg.params[1]
             try:
@@ -156,7 +175,9 @@ class FakeVehicle:
                 self.link.send(encode_param_value(self.link.mav, value))
         elif isinstance(msg, SetPositionTargetLocalNed):
             s.position_targets.append((t, msg))
-            if s.mode == Mode.GUIDED and msg.frame == Frame.LOCAL_NED and not msg.type_mask & 7:
+            if s.mode == Mode.GUIDED and not msg.type_mask & 7 and msg.position[2] < 0.0:
+                self._text(Severity.WARNING, f"{TARGET_REFUSED}depth {msg.position[2]:.1f} m above surface -0.1")
+            elif s.mode == Mode.GUIDED and msg.frame == Frame.LOCAL_NED and not msg.type_mask & 7:
                 s.target_position = tuple(msg.position)
                 s.target_velocity = tuple(msg.velocity) if not msg.type_mask & 0x38 else (0.0, 0.0, 0.0)
             elif s.mode == Mode.GUIDED and msg.frame == Frame.LOCAL_OFFSET_NED and not msg.type_mask & 7:
@@ -167,6 +188,12 @@ class FakeVehicle:
                 s.target_q = normalize(msg.q)
         elif isinstance(msg, Heartbeat):
             s.gcs_heartbeats += 1
+
+    def _failsafe_disarm(self, reason: str) -> None:
+        """Disarm as a failsafe of the autopilot does: its texts, and its answer to a later question why."""
+        self.state.armed = False
+        self._text(Severity.CRITICAL, f"Disarmed by failsafe: {reason}")
+        self.state.state_text = f"Disarmed by failsafe: {reason} (0 s ago)"
 
     def _move(self, dt: float) -> None:
         s = self.state
@@ -203,6 +230,9 @@ class FakeVehicle:
                     self.drop_once.discard(value.index)
                     continue
                 self.link.send(encode_param_value(self.link.mav, value))
+            if self.failsafe_at is not None and self.state.armed and t >= self.failsafe_at[0]:
+                self._failsafe_disarm(self.failsafe_at[1])
+                self.failsafe_at = None
             self._move(t - last_t)
             last_t = t
             if time.monotonic() - last_hb >= 0.2:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import subprocess
 import sys
 import time
@@ -118,7 +119,13 @@ def test_goto_streams_local_ned_on_vehicle_time_until_reached(port, capsys):
     # ~3.6 s of vehicle time at 4 Hz of vehicle time (16 Hz of wall time would give ~4x as many)
     span = targets[-1][0] - targets[0][0]
     assert len(targets) <= 4.0 * span + 3
-    assert "reached NED" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    # where the vehicle is (within the tolerance of the target), and the target beside it
+    at = re.search(r"reached: the vehicle is at NED +(\S+) +(\S+) +(\S+) m, (\S+) m from the target NED "
+                   r"   3.00    0.00    2.00 m", out)
+    assert at, out
+    position, distance = tuple(float(v) for v in at.groups()[:3]), float(at.group(4))
+    assert distance <= 0.2 and math.dist(position, (3.0, 0.0, 2.0)) == pytest.approx(distance, abs=0.01)
 
 
 def test_goto_refuses_outside_guided_and_when_disarmed(port, capsys):
@@ -128,6 +135,33 @@ def test_goto_refuses_outside_guided_and_when_disarmed(port, capsys):
         assert main(connect(port) + ["goto", "1", "0", "2"]) == 1
     err = capsys.readouterr().err
     assert "targets are obeyed in GUIDED only" in err and "run `uuv-gcs arm` first" in err
+
+
+def test_a_rejected_target_fails_at_once_with_the_vehicles_reason(port, capsys):
+    with FakeVehicle(port, speed=1.0) as fake:
+        assert main(connect(port) + ["arm"]) == 0
+        start = time.monotonic()
+        code = main(connect(port) + ["goto", "0", "0", "-3", "--guided", "--timeout", "60"])
+        took = time.monotonic() - start
+        sent = len(fake.state.position_targets)
+    assert code == 1
+    # at once: a heartbeat wait, the mode change and a stream period or two, not the 60 s timeout
+    assert took < 10.0 and sent <= 4, (took, sent)
+    assert "stopped: Target refused: depth -3.0 m above surface -0.1" in capsys.readouterr().err
+
+
+def test_goto_stops_when_a_failsafe_disarms_the_vehicle_and_says_which(port, capsys):
+    with FakeVehicle(port, speed=4.0, max_speed_ms=0.5, failsafe_at=(8.0, "MYGCS 255 heartbeat lost")):
+        assert main(connect(port) + ["arm"]) == 0
+        code = main(connect(port) + ["goto", "9", "0", "2", "--guided"])
+        again = main(connect(port) + ["goto", "9", "0", "2"])
+    assert code == 1 and again == 1
+    err = capsys.readouterr().err
+    assert "stopped: the vehicle disarmed: Disarmed by failsafe: MYGCS 255 heartbeat lost" in err
+    # the next command finds it disarmed and asks the vehicle why (it was not listening when it happened)
+    assert ("error: the vehicle is disarmed (Disarmed by failsafe: MYGCS 255 heartbeat lost (0 s ago)) and would not "
+            "move: run `uuv-gcs arm` first (`uuv-gcs session start` keeps the GCS heartbeat alive between commands)"
+            in err)
 
 
 def test_attitude_upside_down_quaternion_is_streamed_until_reached_then_held(port, capsys):
@@ -141,7 +175,9 @@ def test_attitude_upside_down_quaternion_is_streamed_until_reached_then_held(por
     assert all(tuple(m.q) == (0.0, 1.0, 0.0, 0.0) for m in sent)
     rate_mask = AttMask.BODY_ROLL_RATE_IGNORE | AttMask.BODY_PITCH_RATE_IGNORE | AttMask.BODY_YAW_RATE_IGNORE
     assert all(m.type_mask == int(AttMask.THROTTLE_IGNORE | rate_mask) for m in sent)
-    assert "attitude within 5 deg" in capsys.readouterr().out
+    # the time to reach it, then the hold apart (the hold is 1 s of vehicle time)
+    done = re.search(r"attitude within 5 deg after (\S+) s, then held (\S+) s", capsys.readouterr().out)
+    assert done and float(done.group(2)) == pytest.approx(1.0, abs=0.3) and float(done.group(1)) > 1.5
 
 
 def test_attitude_from_euler_degrees_with_rate_feed_forward(port):

@@ -18,6 +18,7 @@ from collections.abc import Sequence
 
 from protocols.ardusub import (
     FORCE_ARM_MAGIC,
+    STATE_TEXT_MESSAGE,
     AttMask,
     Cmd,
     Frame,
@@ -35,6 +36,7 @@ from tools.gcs_client.reports import (
     NoVehicleError,
     ParamSetResult,
     ParamValue,
+    StatusText,
     command_name,
     parse_mode,
 )
@@ -109,6 +111,25 @@ class GcsClient(VehicleConnection):
 
     def disarm(self, *, force: bool = False) -> CommandAck:
         return self.command_long(Cmd.COMPONENT_ARM_DISARM, (0.0, float(FORCE_ARM_MAGIC) if force else 0.0))
+
+    def state_text(self) -> str | None:
+        """Why the vehicle is armed or disarmed, in its own words (REQUEST_MESSAGE(STATUSTEXT), see
+        protocols.ardusub Refusals): which failsafe disarmed it and when. None when it cannot say."""
+        try:
+            ack = self.command_long(Cmd.REQUEST_MESSAGE, (float(STATE_TEXT_MESSAGE),), retries=1, reason_wait_s=0.0)
+        except NoVehicleError:
+            return None
+        # other texts may come in the same breath (its answer to our heartbeat): the state text is the one that
+        # says armed or disarmed
+        said = [t.text for t in ack.statustexts if t.text.startswith(("Armed", "Disarmed"))] if ack.accepted else []
+        return said[-1] if said else None
+
+    def explain_state(self, recent: Sequence[StatusText] = ()) -> str | None:
+        """Why the vehicle disarmed or changed mode: the last failsafe or disarm text among recent, else state_text."""
+        for t in reversed(recent):
+            if t.text.startswith(("Disarmed", "Failsafe:", "Error:")):
+                return t.text
+        return self.state_text()
 
     def set_message_interval(self, message_id: int, rate_hz: float) -> CommandAck:
         """Stream message_id at rate_hz (0 restores the default, negative disables)."""

@@ -166,7 +166,12 @@ class MotionProgress:
 
 @dataclass(frozen=True)
 class MotionResult:
-    """How a goto or attitude command ended; the errors are the last ones measured."""
+    """How a goto or attitude command ended; the errors and the position are the last ones measured.
+
+    reached_after_s is when the vehicle first came within tolerance (an attitude hold goes on after it);
+    failure is the vehicle's reason when the motion stopped early: its target refusal, or that it disarmed
+    or left GUIDED (with the STATUSTEXT that said why, when one came).
+    """
 
     reached: bool
     elapsed_s: float
@@ -175,6 +180,9 @@ class MotionResult:
     distance_m: float | None
     attitude_error_deg: float | None
     statustexts: tuple[StatusText, ...] = ()
+    position_ned_m: Vec3 | None = None
+    reached_after_s: float | None = None
+    failure: str | None = None
 
 
 def command_name(command: int) -> str:

@@ -332,6 +332,14 @@ def shipped_vehicles() -> tuple[str, ...]:
     return tuple(sorted(p.name[: -len(".toml")] for p in folder.iterdir() if p.name.endswith(".toml")))
 
 
+def vehicles_epilog(program: str, example: str) -> str:
+    """The --help epilog of a program that takes --vehicle: the shipped names and an example (for a parser with
+    formatter_class=argparse.RawDescriptionHelpFormatter: the lines are kept)."""
+    return (f"vehicles: {', '.join(shipped_vehicles())}, or the path of a .toml vehicle file\n"
+            f"  (the format is documented in uuv_autopilot/vehicles/loader.py)\n"
+            f"example:\n  {program} {example}")
+
+
 def load_vehicle(name_or_path: str | os.PathLike[str]) -> Vehicle:
     """Load and validate a vehicle: a shipped name ('paper', 'bluerov2_heavy') or a path to a .toml file.
 
