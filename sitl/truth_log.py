@@ -172,6 +172,39 @@ class TruthLog:
     stalled: np.ndarray  # (N,) bool
 
 
+def _header(path: str, meta: dict[str, str]) -> TruthLogHeader:
+    if meta.get("format") != FORMAT:
+        raise ValueError(f"{path}: not a truth log (first lines must say '# format: {FORMAT}')")
+    missing = [k for k in _META_KEYS if k not in meta]
+    if missing:
+        raise ValueError(f"{path}: header lacks {', '.join(missing)}")
+    return TruthLogHeader(
+        vehicle=meta["vehicle"],
+        thrusters=tuple(n for n in meta["thrusters"].split(",") if n),
+        esc_indices=tuple(int(i) for i in meta["esc_indices"].split(",") if i),
+        physics_rate_hz=float(meta["physics_rate_hz"]),
+        odometry_rate_hz=float(meta["odometry_rate_hz"]),
+        clock=meta["clock"],
+        seed=int(meta["seed"]),
+        model_error=float(meta["model_error"]),
+        command=meta["command"],
+    )
+
+
+def read_truth_header(path: str | os.PathLike[str]) -> TruthLogHeader:
+    """Only the header of a truth log (the rows are not read); ValueError when it is not one."""
+    path = os.fspath(path)
+    meta: dict[str, str] = {}
+    with open(path, encoding="utf-8") as f:
+        for line in f:
+            if not line.startswith("#"):
+                break
+            key, sep, value = line[1:].strip().partition(":")
+            if sep:
+                meta[key.strip()] = value.strip()
+    return _header(path, meta)
+
+
 def read_truth_log(path: str | os.PathLike[str]) -> TruthLog:
     """Read a truth log; ValueError naming the file and the line when it is not one."""
     path = os.fspath(path)
@@ -187,23 +220,8 @@ def read_truth_log(path: str | os.PathLike[str]) -> TruthLog:
                 meta[key.strip()] = value.strip()
         else:
             line = ""
-        if meta.get("format") != FORMAT:
-            raise ValueError(f"{path}: not a truth log (first lines must say '# format: {FORMAT}')")
-        missing = [k for k in _META_KEYS if k not in meta]
-        if missing:
-            raise ValueError(f"{path}: header lacks {', '.join(missing)}")
-        names = tuple(n for n in meta["thrusters"].split(",") if n)
-        header = TruthLogHeader(
-            vehicle=meta["vehicle"],
-            thrusters=names,
-            esc_indices=tuple(int(i) for i in meta["esc_indices"].split(",") if i),
-            physics_rate_hz=float(meta["physics_rate_hz"]),
-            odometry_rate_hz=float(meta["odometry_rate_hz"]),
-            clock=meta["clock"],
-            seed=int(meta["seed"]),
-            model_error=float(meta["model_error"]),
-            command=meta["command"],
-        )
+        header = _header(path, meta)
+        names = header.thrusters
         expected = ",".join(column_names(len(names)))
         if line.strip() != expected:
             raise ValueError(

@@ -4,7 +4,9 @@ Three kinds of log, told apart by their first line:
 
 - controller log (:mod:`uuv_autopilot.controller_log`, written by uuv-autopilot
   and the offline simulator): position vs reference, attitude error angle,
-  tau demanded vs achieved, thrust per thruster, theta^, V (eq. 21, 45).
+  tau demanded vs achieved, thrust per thruster, theta^ by parameter family
+  with its nominal and true values, V (eq. 21, 45); lines break where the
+  vehicle was disarmed (the log has no rows there, :mod:`tools.plot_series`).
   Metrics: RMS/max |x~| (m), RMS/max attitude error angle (deg), max |tau_i|,
   fraction of periods with a saturated axis.
 - plant truth log (:mod:`sitl.truth_log`): trajectory (plan view and depth),
@@ -37,6 +39,7 @@ from protocols.errors import ConfigError
 from sitl.truth_log import FORMAT as TRUTH_FORMAT
 from sitl.truth_log import TruthLog, read_truth_log
 from tools.cycle_metrics import CycleMetrics, peak, per_cycle, rms
+from tools.plot_series import break_gaps, theta_figure, theta_reference
 from tools.scenarios import ScenarioLog, is_scenario_log, read_scenario_log
 from uuv_autopilot.controller_log import MAGIC as CONTROLLER_MAGIC
 from uuv_autopilot.controller_log import ControllerLog, is_controller_log, read_log
@@ -206,19 +209,21 @@ def _columns_figure(plt, t, data, labels: Sequence[str], ylabel: str):
 
 
 def _controller_figures(plt, log: ControllerLog, out_dir: str, stem: str) -> list[str]:
-    t = log["time_s"]
-    col = lambda names: np.column_stack([log[n] for n in names])  # noqa: E731
+    # every series with a NaN row in each disarmed gap, so that no line joins across one
+    t, data = break_gaps(log["time_s"], log.data)
+    by_name = {n: data[:, i] for i, n in enumerate(log.names)}
+    col = lambda names: np.column_stack([by_name[n] for n in names])  # noqa: E731
     out = []
     fig = _position_figure(plt, t, col(("pos_n_m", "pos_e_m", "pos_d_m")), col(("ref_n_m", "ref_e_m", "ref_d_m")),
                            "reference x_d")
     out.append(_save(plt, fig, out_dir, stem, "position", "position vs reference"))
-    fig = _single_figure(plt, t, np.degrees(log["err_angle_rad"]), "attitude error angle (deg)")
+    fig = _single_figure(plt, t, np.degrees(by_name["err_angle_rad"]), "attitude error angle (deg)")
     out.append(_save(plt, fig, out_dir, stem, "attitude_error", "attitude error angle of q~ = conj(q_d) q"))
     tau_names, ach_names = log.prefixed("tau_"), log.prefixed("ach_")
     fig, axes = plt.subplots(6, 1, figsize=(9, 11), sharex=True)
     for i, (dn, an) in enumerate(zip(tau_names, ach_names)):
-        axes[i].plot(t, log[dn], label="demanded")
-        axes[i].plot(t, log[an], "--", label="achieved")
+        axes[i].plot(t, by_name[dn], label="demanded")
+        axes[i].plot(t, by_name[an], "--", label="achieved")
         axes[i].set_ylabel(dn.split("_")[1])
     axes[0].legend(loc="upper right")
     axes[5].set_xlabel("time (s)")
@@ -227,11 +232,13 @@ def _controller_figures(plt, log: ControllerLog, out_dir: str, stem: str) -> lis
     if thrust and np.isfinite(col(thrust)).any():
         fig = _columns_figure(plt, t, col(thrust), [n.split("_")[1] for n in thrust], "thrust (N)")
         out.append(_save(plt, fig, out_dir, stem, "thrust", "thrust per thruster"))
-    theta = log.prefixed("theta_")
-    if theta:
-        fig = _columns_figure(plt, t, col(theta), [n[len("theta_"):] for n in theta], "theta^")
-        out.append(_save(plt, fig, out_dir, stem, "theta", "adaptive estimates theta^"))
-    v_names = [n for n in ("V21_j", "V45_j") if np.isfinite(log[n]).any()]
+    theta = {n[len("theta_"):]: by_name[n] for n in log.prefixed("theta_")}
+    if theta and any(np.isfinite(v).any() for v in theta.values()):
+        meta = dict(log.metadata)
+        reference = theta_reference(meta.get("vehicle"), log.path, offline=meta.get("run") == "paper")
+        fig = theta_figure(plt, t, theta, reference)
+        out.append(_save(plt, fig, out_dir, stem, "theta", "adaptive estimates theta^ by parameter family"))
+    v_names = [n for n in ("V21_j", "V45_j") if np.isfinite(by_name[n]).any()]
     if v_names:
         labels = [{"V21_j": "V (eq. 21)", "V45_j": "V (eq. 45)"}[n] for n in v_names]
         fig = _columns_figure(plt, t, col(v_names), labels, "V (J)")

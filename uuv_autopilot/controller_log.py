@@ -83,8 +83,9 @@ class ControllerLogWriter:
         self._file.write(header)
 
     def _put(self, text: str) -> None:
-        if self._budget.take(len(text), f"controller log {self.path}"):
-            self._file.write(text)
+        f = self._file
+        if f is not None and self._budget.take(len(text), f"controller log {self.path}"):
+            f.write(text)
 
     def write(self, *, time_s: float, position_m: Sequence[float], q: Sequence[float], nu: Sequence[float],
               state: ControllerState, output: ControllerOutput, V45: float = math.nan,
