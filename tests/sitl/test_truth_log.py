@@ -79,3 +79,40 @@ def test_writer_refuses_rows_of_the_wrong_shape_and_writes_after_close(tmp_path)
     w.close()
     with pytest.raises(ValueError, match="closed"):
         w.write(0.0, (0.0,) * 13, (0.0, 0.0), (0.0, 0.0), 0, False)
+
+
+def _row(w, k, dt=0.01):
+    t = k * dt
+    w.write(t, (t, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0), (0.0, 0.0), k, False)
+
+
+def test_a_log_rate_keeps_one_row_per_period_of_simulated_time(tmp_path):
+    path = tmp_path / "t.csv"
+    w = TruthLogWriter(path, HEADER, min_period_s=0.1)
+    for k in range(101):  # 1 s at the 100 Hz sim link
+        _row(w, k)
+    w.close()
+    times = read_truth_log(path).time_s
+    assert times.tolist() == pytest.approx([0.1 * j for j in range(11)], abs=1e-9)
+
+
+def test_a_size_cap_stops_at_a_whole_row_and_says_so_once(tmp_path, caplog):
+    path = tmp_path / "t.csv"
+    w = TruthLogWriter(path, HEADER, max_bytes=2000)
+    for k in range(200):
+        _row(w, k)
+    w.close()
+    assert path.stat().st_size <= 2000 and w.full
+    log = read_truth_log(path)  # still a readable log: whole rows only
+    n = len(log.time_s)
+    assert 0 < n < 200 and log.time_s.tolist() == pytest.approx([0.01 * j for j in range(n)])
+    warnings = [r.getMessage() for r in caplog.records if "cap" in r.getMessage()]
+    assert warnings == [f"truth log {path} reached its cap of 0.002 MB (--log-max-mb): no more rows"]
+
+
+def test_the_header_reads_alone(tmp_path):
+    from sitl.truth_log import read_truth_header
+
+    path = tmp_path / "t.csv"
+    write_rows(path)
+    assert read_truth_header(path) == HEADER

@@ -73,3 +73,32 @@ def test_parameters_the_running_law_does_not_estimate_are_logged_as_nan(tmp_path
     restoring = [n for n in every if n in out.theta_names]
     assert restoring and all(math.isfinite(log[f"theta_{n}"][0]) for n in restoring)
     assert all(math.isnan(log[f"theta_{n}"][0]) for n in every if n not in restoring)
+
+
+def test_a_log_rate_keeps_one_row_per_period_of_the_log_time(tmp_path):
+    s, out = _one_period()
+    path = tmp_path / "c.csv"
+    with ControllerLogWriter(path, n_thrusters=0, min_period_s=0.05) as w:
+        for k in range(101):  # 1 s at 100 Hz
+            w.write(time_s=0.01 * k, position_m=(0, 0, 1), q=(1, 0, 0, 0), nu=(0.0,) * 6, state=s, output=out)
+    assert list(read_log(path)["time_s"]) == pytest.approx([0.05 * j for j in range(21)], abs=1e-9)
+
+
+def test_the_controller_log_and_the_tlog_share_one_cap_and_stop_at_whole_records(tmp_path, caplog):
+    from uuv_autopilot.gcs_link import TlogWriter
+    from uuv_autopilot.log_budget import LogBudget
+
+    s, out = _one_period()
+    budget = LogBudget(20_000)
+    tlog = TlogWriter(tmp_path / "a.tlog", budget=budget)
+    path = tmp_path / "c.csv"
+    with ControllerLogWriter(path, n_thrusters=0, budget=budget) as w:
+        for k in range(100):
+            w.write(time_s=0.01 * k, position_m=(0, 0, 1), q=(1, 0, 0, 0), nu=(0.0,) * 6, state=s, output=out)
+            tlog.write(b"\xfd" + bytes(40))
+    tlog.close()
+    total = path.stat().st_size + (tmp_path / "a.tlog").stat().st_size
+    assert 19_000 < total <= 20_000 and budget.spent
+    assert (tmp_path / "a.tlog").stat().st_size % 49 == 0  # whole packets: 8-byte time + 41
+    assert 0 < read_log(path).data.shape[0] < 100  # whole rows: it reads back
+    assert sum("reached their cap of 0.02 MB (--log-max-mb)" in r.getMessage() for r in caplog.records) == 1
