@@ -76,7 +76,7 @@ HEALTH_BITS = int(Sensor.AHRS | Sensor.MOTOR_OUTPUTS)
 DEFAULT_PHYSICS_RATE_HZ = 400.0
 STDERR_TAIL_LINES = 8
 _PR_SET_PDEATHSIG = 1
-AUTOPILOT_LOG_SHARE = 2.0 / 3.0  # of log_max_mb: the controller log and the tlog grow about twice the truth log
+AUTOPILOT_LOG_SHARE = 0.8  # of log_max_mb: at 10 rows/s the controller log and the tlog grow 4x the truth log
 FAILSAFE_PREFIX = "Failsafe: "
 
 

@@ -36,6 +36,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -166,6 +167,8 @@ def start_session(connect: str, *, system_id: int = GCS_SYSTEM_ID, signing_key_p
     while time.monotonic() < deadline:
         info = read_session(path)
         if info is not None and info.pid == proc.pid:
+            # a long-lived caller (a test, a script's own process) reaps it when it ends: no zombie
+            threading.Thread(target=proc.wait, name="uuv-gcs session reaper", daemon=True).start()
             return info
         if proc.poll() is not None:
             tail = log.read_text(encoding="utf-8", errors="replace").strip().splitlines()[-1:] or ["no output"]
