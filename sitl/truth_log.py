@@ -135,7 +135,7 @@ class TruthLogWriter:
         if self._max_bytes is not None and self.bytes_written + len(row) > self._max_bytes:
             self.full = True
             logging.getLogger("uuv-plant").warning(
-                "truth log %s reached its cap of %g MB (--log-max-mb): no more rows", self.path,
+                "truth log %s reached its cap of %.3g MB (--log-max-mb): no more rows", self.path,
                 self._max_bytes / 1e6)
             return
         self._last_time_s = time_s

@@ -547,6 +547,8 @@ def run(args: argparse.Namespace) -> int:
         next_status = time.monotonic()
         while not stop.is_set():
             stack.poll_monitor(0.05)
+            if stack.monitor is not None:
+                stack.monitor.take_statustexts()  # the status line has the last failsafe: the rest would pile up
             dead = stack.check()
             if dead is not None:
                 if dead.name == "uuv-plant" and dead.returncode == 0 and config.duration_s is not None:

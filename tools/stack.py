@@ -368,6 +368,7 @@ class Stack:
         self.plant_starts = 0
         self.started_wall_s: float | None = None
         self.last_failsafe: tuple[float | None, str] | None = None
+        self._last_text: object | None = None  # the newest monitor STATUSTEXT poll_monitor has looked at
         self._rtf_mark: tuple[float, float | None] = (0.0, None)
 
     # -- paths and command lines
@@ -513,11 +514,22 @@ class Stack:
         return None
 
     def poll_monitor(self, timeout_s: float = 0.0) -> None:
-        if self.monitor is not None:
-            self.monitor.poll(timeout_s)
-            for text in self.monitor.take_statustexts():
-                if text.text.startswith(FAILSAFE_PREFIX):
-                    self.last_failsafe = (self.monitor.vehicle_time_s, text.text.removeprefix(FAILSAFE_PREFIX))
+        """Take in what the monitor link received; the last "Failsafe: ..." text is kept (the monitor's
+        STATUSTEXTs stay for whoever takes them)."""
+        if self.monitor is None:
+            return
+        self.monitor.poll(timeout_s)
+        texts = self.monitor.telemetry().statustexts
+        new = texts
+        for k in range(len(texts) - 1, -1, -1):
+            if texts[k] is self._last_text:
+                new = texts[k + 1:]
+                break
+        for text in new:
+            if text.text.startswith(FAILSAFE_PREFIX):
+                self.last_failsafe = (self.monitor.vehicle_time_s, text.text.removeprefix(FAILSAFE_PREFIX))
+        if texts:
+            self._last_text = texts[-1]
 
     def log_bytes(self) -> int:
         """What the log folder holds now (its files, not its subfolders)."""

@@ -33,7 +33,7 @@ class LogBudget:
         if self.max_bytes is not None and self.used_bytes + n > self.max_bytes:
             if not self.spent:
                 self.spent = True
-                log.warning("%s: the logs reached their cap of %g MB (%s): no more is written",
+                log.warning("%s: the logs reached their cap of %.3g MB (%s): no more is written",
                             what, self.max_bytes / 1e6, self._flag)
             return False
         self.used_bytes += n

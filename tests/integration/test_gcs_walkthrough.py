@@ -62,7 +62,7 @@ class Watcher:
         end = time.monotonic() + seconds
         monitor = self.stack.monitor
         while time.monotonic() < end:
-            monitor.poll(0.05)
+            self.stack.poll_monitor(0.05)
             self.texts.extend(t.text for t in monitor.take_statustexts())
             hb = monitor.telemetry().heartbeat
             if hb is None:
