@@ -132,7 +132,8 @@ def test_bad_targets_are_rejected_with_a_reason_and_the_loop_keeps_running(stack
     fly_until(gcs, lambda m: "LOCAL_POSITION_NED" in m and abs(m["LOCAL_POSITION_NED"].x - 0.5) < 0.05)
     assert gcs.command(512, 1) == ACCEPTED  # REQUEST_MESSAGE SYS_STATUS
     gcs.wait("HEARTBEAT", lambda m: m.base_mode & 128)
-    # a target stream that stops is held (UUV_TGT_TIMEOUT)
+    # a moving target (a velocity) whose stream stops is held (UUV_TGT_TIMEOUT); a position target needs no stream
+    position_target(gcs, 0.0, 0.0, 0.0, mask=0b110111000111, vx=0.1)
     gcs.wait_text("target stream lost", timeout_s=15.0)
 
 
@@ -301,7 +302,7 @@ def test_gcs_heartbeat_loss_disarms_after_fs_gcs_timeout(stack_factory):
     gcs.param_set("FS_GCS_TIMEOUT", 1.0, 9)
     assert gcs.set_mode(4) == ACCEPTED and gcs.command(ARM, 1) == ACCEPTED
     gcs.heartbeats = False
-    gcs.wait_text("GCS heartbeat lost", timeout_s=5.0)
+    gcs.wait_text("MYGCS: 255, heartbeat lost", timeout_s=5.0)
     gcs.wait_text("Failsafe: GCS lost, disarming", timeout_s=3.0)
     gcs.wait("HEARTBEAT", lambda m: not m.base_mode & 128)
 

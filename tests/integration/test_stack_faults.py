@@ -113,7 +113,7 @@ def test_plant_killed_the_autopilot_reports_stale_state_every_esc_lost_and_disar
     delays = {text: round(t - t_kill, 3) for text, t in texts.items()}
     record_property("measured", delays)
     stale = delays.get("Failsafe: sim-link state stale, thrust zero")
-    disarmed = delays.get("Disarmed by failsafe")
+    disarmed = delays.get("Disarmed by failsafe: sim-link state stale")
     lost = [delays.get(f"Failsafe: ESC {e} lost, thruster marked failed") for e in range(escs)]
     assert autopilot_alive, delays
     stale_bound = DEFAULTS.get("UUV_SIM_TIMEOUT") + PAUSE_MARGIN_S
