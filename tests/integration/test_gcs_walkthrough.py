@@ -26,6 +26,7 @@ MARKER = "Then, from another terminal, one command at a time:"
 FS_GCS_TIMEOUT_S = 5.0  # the parameter's default (README parameter table)
 PAUSE_S = FS_GCS_TIMEOUT_S + 2.0  # a user's pause between two commands, longer than the failsafe's timeout
 COMMAND_WALL_LIMIT_S = 240.0
+REFUSAL_WALL_LIMIT_S = 20.0  # start-up, a heartbeat, one target and its answer: far from goto's 60 s timeout
 # `run lawnmower` as written flies about 3.5 minutes of survey; the test flies its first 30 s
 SHORTENED = {("run", "lawnmower"): ["--duration", "30"]}
 
@@ -111,6 +112,12 @@ def test_the_readme_walkthrough_works_one_command_at_a_time_armed_across_pauses_
                 if words == ["arm"]:
                     watch.expect_armed = True
                     watch.poll(PAUSE_S)  # the user pauses: longer than FS_GCS_TIMEOUT without a command
+                if words[0] == "goto":  # not in the README: a target the vehicle refuses ends the command at once
+                    start = time.monotonic()
+                    refused = watch.run(port, ["goto", "0", "0", "-3"])
+                    took = time.monotonic() - start
+                    assert refused.returncode == 1 and took < REFUSAL_WALL_LIMIT_S, (took, refused.stderr)
+                    assert "stopped: Target refused: depth -3.0 m above surface -0.1" in refused.stderr
             assert watch.armed_seen and not watch.disarmed_while_armed_expected, watch.disarmed_while_armed_expected
             session_texts = watch.texts[:before_stop]
             assert not any(t.startswith("Failsafe: GCS lost") or "heartbeat lost" in t for t in session_texts), \
@@ -118,7 +125,7 @@ def test_the_readme_walkthrough_works_one_command_at_a_time_armed_across_pauses_
             # every command after the first went through the session
             pid = next(r.stdout for w, r in outputs if w == ["session", "start"]).split()[2]
             through = [w for w, r in outputs if f"(through uuv-gcs session pid {pid})" in r.stdout]
-            assert len(through) == len(outputs) - 2, [w for w, _ in outputs]
+            assert len(through) == len(outputs) - 2, [w for w, _ in outputs]  # not session start and stop
             goto = next(r.stdout for w, r in outputs if w[0] == "goto")
             assert "reached: the vehicle is at NED" in goto and "from the target NED    2.00    0.00    3.00 m" in goto
             attitude = next(r.stdout for w, r in outputs if w[0] == "attitude")

@@ -12,6 +12,9 @@ client         :class:`GcsClient`: a connection plus the command and parameter
 motions        :func:`goto`, :func:`hold_attitude` (on vehicle time), :func:`watch`
 reports        the frozen values all of them hand out (heartbeat, STATUSTEXT,
                COMMAND_ACK, PARAM_VALUE, telemetry, motion results)
+session        the background session (``uuv-gcs session``): one process that owns
+               the vehicle link, keeps the GCS heartbeat going between one-shot
+               commands and relays theirs; its file, start and stop
 =============  ===================================================================
 """
 
