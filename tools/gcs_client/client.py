@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from protocols.ardusub import (
     FORCE_ARM_MAGIC,
@@ -40,6 +40,7 @@ from tools.gcs_client.reports import (
     command_name,
     parse_mode,
 )
+from uuv_autopilot.gcs_link import DatagramSocket
 from uuv_autopilot.gnc.attitude import normalize
 from uuv_autopilot.params import to_float32
 
@@ -56,12 +57,13 @@ class GcsClient(VehicleConnection):
     def __init__(self, connect: str = DEFAULT_CONNECT, *, system_id: int = GCS_SYSTEM_ID,
                  component_id: int = GCS_COMPONENT_ID, heartbeat_period_s: float = 1.0,
                  stale_after_s: float = 5.0, reply_timeout_s: float = 1.0, retries: int = 3,
-                 signing_key: bytes | None = None, signing_link_id: int = 1) -> None:
+                 signing_key: bytes | None = None, signing_link_id: int = 1, sock: DatagramSocket | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         if reply_timeout_s <= 0.0 or retries < 0:
             raise ValueError(f"reply timeout must be > 0 s and retries >= 0, got {reply_timeout_s}, {retries}")
         super().__init__(connect, system_id=system_id, component_id=component_id,
                          heartbeat_period_s=heartbeat_period_s, stale_after_s=stale_after_s,
-                         signing_key=signing_key, signing_link_id=signing_link_id)
+                         signing_key=signing_key, signing_link_id=signing_link_id, sock=sock, clock=clock)
         self.reply_timeout_s = reply_timeout_s
         self.retries = retries
 
@@ -87,19 +89,19 @@ class GcsClient(VehicleConnection):
         self.take_statustexts()
         for confirmation in range(retries + 1):
             self._tx.command_long_send(sysid, compid, int(command), confirmation, *p)
-            deadline = time.monotonic() + timeout_s
-            while time.monotonic() < deadline:
-                for msg in self.poll(max(0.0, deadline - time.monotonic())):
+            deadline = self._now() + timeout_s
+            while self._now() < deadline:
+                for msg in self.poll(max(0.0, deadline - self._now())):
                     if msg.get_type() != "COMMAND_ACK" or msg.command != command:
                         continue
                     if msg.result == Result.IN_PROGRESS:
-                        deadline = time.monotonic() + timeout_s
+                        deadline = self._now() + timeout_s
                         continue
                     if msg.result != Result.ACCEPTED:
                         self.poll_for(reason_wait_s)
                     return CommandAck(int(command), int(msg.result), self.take_statustexts())
         raise NoVehicleError(f"no COMMAND_ACK for {command_name(command)} after {retries + 1} tries "
-                             f"({timeout_s:g} s each): the vehicle stopped answering{self._signing_hint()}")
+                             f"({timeout_s:g} s each): the vehicle stopped answering{self.signing_hint()}")
 
     def set_mode(self, mode: Mode | str) -> CommandAck:
         """MAV_CMD_DO_SET_MODE with ArduSub's custom mode number."""
@@ -155,9 +157,9 @@ class GcsClient(VehicleConnection):
         return None
 
     def _wait_param(self, name: str, timeout_s: float) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            for msg in self.poll(max(0.0, deadline - time.monotonic())):
+        deadline = self._now() + timeout_s
+        while self._now() < deadline:
+            for msg in self.poll(max(0.0, deadline - self._now())):
                 if msg.get_type() == "PARAM_VALUE" and msg.param_id == name:
                     return True
         return False
@@ -187,7 +189,7 @@ class GcsClient(VehicleConnection):
                 return ParamSetResult(name, float(value), echo, accepted,
                                       "" if accepted else "; ".join(t.text for t in texts))
         raise NoVehicleError(f"no PARAM_VALUE echo for {name} after {retries + 1} PARAM_SETs: "
-                             f"the vehicle has no parameter {name} or stopped answering{self._signing_hint()}")
+                             f"the vehicle has no parameter {name} or stopped answering{self.signing_hint()}")
 
     def param_list(self, *, quiet_s: float = 0.5, retries: int | None = None,
                    timeout_s: float = 30.0) -> tuple[ParamValue, ...]:
@@ -196,17 +198,17 @@ class GcsClient(VehicleConnection):
         sysid, compid = self.target
         got: dict[int, ParamValue] = {}
         count: int | None = None
-        deadline = time.monotonic() + timeout_s
+        deadline = self._now() + timeout_s
 
         def collect(wait_s: float) -> None:
             nonlocal count
-            last = time.monotonic()
-            while time.monotonic() - last < wait_s and time.monotonic() < deadline:
+            last = self._now()
+            while self._now() - last < wait_s and self._now() < deadline:
                 for msg in self.poll(0.05):
                     if msg.get_type() == "PARAM_VALUE" and 0 <= msg.param_index < 65535:
                         count = msg.param_count
                         got[msg.param_index] = self.tracker.param_values[msg.param_id]
-                        last = time.monotonic()
+                        last = self._now()
                 if count is not None and len(got) >= count:
                     return
 
@@ -224,7 +226,7 @@ class GcsClient(VehicleConnection):
             collect(quiet_s)
         if count is None:
             raise NoVehicleError("no PARAM_VALUE in answer to PARAM_REQUEST_LIST: the vehicle does not answer"
-                                 + self._signing_hint())
+                                 + self.signing_hint())
         missing = [i for i in range(count) if i not in got]
         if missing:
             raise LinkError(f"parameter list incomplete after {retries} retries: {len(missing)} of {count} "
