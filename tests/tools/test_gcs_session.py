@@ -116,3 +116,21 @@ def test_a_second_start_finds_the_running_session(port, cleanup, capsys):
         pid = sessions.find_session(f"udpin:127.0.0.1:{port}").pid
         assert main(connect(port) + ["session", "start"]) == 0
     assert f"session pid {pid} already runs" in capsys.readouterr().out
+
+
+def test_a_signing_vehicle_hears_the_sessions_signed_heartbeat_and_the_commands_signed_through_it(
+        port, cleanup, tmp_path, capsys):
+    cleanup.append(f"udpin:127.0.0.1:{port}")
+    key = bytes(range(32))
+    key_file = tmp_path / "key"
+    key_file.write_text(key.hex() + "\n")
+    signed = connect(port) + ["--signing-key", str(key_file)]
+    with FakeVehicle(port, signing_key=key) as fake:
+        assert main(signed + ["session", "start"]) == 0
+        before = fake.state.gcs_heartbeats
+        time.sleep(2.5)
+        assert fake.state.gcs_heartbeats - before >= 2 - HEARTBEAT_MARGIN  # signed: the vehicle takes them
+        assert main(signed + ["arm"]) == 0 and fake.state.armed
+        assert main(connect(port) + ["--retries", "0", "--reply-timeout", "0.3", "disarm"]) == 3  # unsigned
+        assert fake.state.armed
+    assert "give its key with --signing-key" in capsys.readouterr().err

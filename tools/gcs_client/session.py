@@ -288,8 +288,10 @@ def _datagrams(sock: socket.socket):
             yield sock.recvfrom(MAX_DATAGRAM_BYTES)
         except (BlockingIOError, InterruptedError):
             return
-        except OSError:  # ICMP port unreachable from an earlier send: the peer went away
+        except ConnectionRefusedError:  # ICMP port unreachable from an earlier send: the peer went away
             continue
+        except OSError:
+            return
 
 
 def main(argv: list[str] | None = None) -> int:
