@@ -476,9 +476,12 @@ def run_robustness(args: argparse.Namespace) -> int:
     """--scenario robustness: the matrix of tools.robustness, one fresh lockstep stack per case."""
     from tools import robustness
 
+    vehicles = [args.vehicle] if args.vehicle else ["bluerov2_heavy", "paper"]
+    for vehicle in vehicles:
+        load_vehicle(vehicle)  # told before the first stack starts
     log_dir = Path(args.log_dir) if args.log_dir else default_log_dir()
     passed = True
-    for vehicle in [args.vehicle] if args.vehicle else ["bluerov2_heavy", "paper"]:
+    for vehicle in vehicles:
         results = robustness.run_matrix(vehicle, log_dir / vehicle,
                                         say=lambda line: print(f"uuv-sim: {line}", flush=True))
         print(robustness.table(vehicle, results), flush=True)

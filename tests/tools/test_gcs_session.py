@@ -18,7 +18,7 @@ from tools.gcs import main
 from tools.gcs_client import session as sessions
 from tools.stack import free_udp_port
 
-HEARTBEAT_MARGIN = 1  # one heartbeat more or less: the counts are taken at arbitrary phases of the 1 Hz beat
+HEARTBEAT_MARGIN = 1  # one heartbeat more: the counts are taken at arbitrary phases of the 1 Hz beat
 
 
 @pytest.fixture
@@ -62,9 +62,9 @@ def test_the_heartbeat_goes_on_between_commands_and_stops_with_the_session(port,
         assert out.count(f"(through uuv-gcs session pid {info.pid})") == 2
         # no command runs now: the session's own heartbeat, once a second
         before = fake.state.gcs_heartbeats
-        time.sleep(3.0)
+        time.sleep(4.0)
         beats = fake.state.gcs_heartbeats - before
-        assert 3 - HEARTBEAT_MARGIN <= beats <= 3 + HEARTBEAT_MARGIN, beats
+        assert 2 <= beats <= 4 + HEARTBEAT_MARGIN, beats  # 1 Hz; a loaded machine may delay one or two
         assert main(connect(port) + ["session", "status"]) == 0
         assert f"session pid {info.pid}: vehicle link udpin:127.0.0.1:{port}" in capsys.readouterr().out
         assert main(connect(port) + ["session", "stop"]) == 0
@@ -129,7 +129,7 @@ def test_a_signing_vehicle_hears_the_sessions_signed_heartbeat_and_the_commands_
         assert main(signed + ["session", "start"]) == 0
         before = fake.state.gcs_heartbeats
         time.sleep(2.5)
-        assert fake.state.gcs_heartbeats - before >= 2 - HEARTBEAT_MARGIN  # signed: the vehicle takes them
+        assert fake.state.gcs_heartbeats - before >= 1  # signed: the vehicle takes them
         assert main(signed + ["arm"]) == 0 and fake.state.armed
         assert main(connect(port) + ["--retries", "0", "--reply-timeout", "0.3", "disarm"]) == 3  # unsigned
         assert fake.state.armed

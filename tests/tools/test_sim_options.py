@@ -51,9 +51,10 @@ def test_the_banner_lists_every_output_and_the_session_walkthrough(tmp_path):
     assert "uuv-gcs --connect udpin:127.0.0.1:14600 arm" in other  # every command of the line names the port
 
 
-def test_an_unknown_vehicle_is_one_line_naming_the_shipped_ones_and_nothing_starts(tmp_path):
-    run = subprocess.run([sys.executable, "-m", "tools.sim", "--vehicle", "foo", "--log-dir", str(tmp_path / "r")],
-                         cwd=REPO, capture_output=True, text=True, timeout=60,
+@pytest.mark.parametrize("scenario", [(), ("--scenario", "robustness")])
+def test_an_unknown_vehicle_is_one_line_naming_the_shipped_ones_and_nothing_starts(tmp_path, scenario):
+    run = subprocess.run([sys.executable, "-m", "tools.sim", "--vehicle", "foo", "--log-dir", str(tmp_path / "r"),
+                          *scenario], cwd=REPO, capture_output=True, text=True, timeout=60,
                          env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"})
     assert run.returncode == 2
     assert run.stderr.strip().splitlines() == [
