@@ -15,6 +15,9 @@ mission        the mission protocol: :func:`~mission.upload`, :func:`~mission.do
                :func:`~mission.follow` (each MISSION_ITEM_REACHED and where the vehicle was)
 reports        the frozen values all of them hand out (heartbeat, STATUSTEXT,
                COMMAND_ACK, PARAM_VALUE, telemetry, motion results)
+session        the background session (``uuv-gcs session``): one process that owns
+               the vehicle link, keeps the GCS heartbeat going between one-shot
+               commands and relays theirs; its file, start and stop
 =============  ===================================================================
 """
 
