@@ -256,6 +256,12 @@ def auto_settings(p: ParamSnapshot) -> AutoSettings:
     )
 
 
+def surface_depth_m(p: ParamSnapshot) -> float:
+    """The NED depth of a surfaced vehicle: SURFACE_DEPTH is ArduSub's depth-sensor reading, an altitude (its
+    -10 cm default is 10 cm below the water line, ArduSub's config.h SURFACE_DEPTH_DEFAULT)."""
+    return -float(p.get("SURFACE_DEPTH")) / 100.0
+
+
 def mode_settings(p: ParamSnapshot, max_wrench) -> ModeSettings:
     return ModeSettings(
         max_wrench=tuple(max_wrench),
@@ -264,8 +270,7 @@ def mode_settings(p: ParamSnapshot, max_wrench) -> ModeSettings:
         pilot_speed_down_ms=float(p.get("PILOT_SPEED_DN")) / 100.0,
         yaw_rate_rads=math.radians(float(p.get("UUV_REF_ATT_RATE"))),
         yaw_accel_rads2=math.radians(float(p.get("UUV_REF_ATT_ACC"))),
-        # ArduSub's reading is an altitude (negative below the water line); the NED depth is its negation
-        surface_depth_m=-float(p.get("SURFACE_DEPTH")) / 100.0,
+        surface_depth_m=surface_depth_m(p),
         surface_speed_ms=float(p.get("WPNAV_SPEED_UP")) / 100.0,
         max_depth_m=float(p.get("UUV_MAX_DEPTH")),
     )
@@ -287,7 +292,8 @@ def target_limits(p: ParamSnapshot) -> TargetLimits:
     return TargetLimits(
         max_depth_m=float(p.get("UUV_MAX_DEPTH")),
         max_horizontal_m=float(p.get("UUV_HORIZ_LIMIT")),
-        min_depth_m=float(p.get("SURFACE_DEPTH")) / 100.0,
+        # above the water line is refused; between it and the surfaced depth the modes clamp to the latter
+        min_depth_m=min(0.0, surface_depth_m(p)),
         speed_up_ms=float(p.get("WPNAV_SPEED_UP")) / 100.0,
         speed_down_ms=float(p.get("WPNAV_SPEED_DN")) / 100.0,
     )

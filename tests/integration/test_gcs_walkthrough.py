@@ -117,7 +117,7 @@ def test_the_readme_walkthrough_works_one_command_at_a_time_armed_across_pauses_
                     refused = watch.run(port, ["goto", "0", "0", "-3"])
                     took = time.monotonic() - start
                     assert refused.returncode == 1 and took < REFUSAL_WALL_LIMIT_S, (took, refused.stderr)
-                    assert "stopped: Target refused: depth -3.0 m above surface -0.1" in refused.stderr
+                    assert "stopped: Target refused: depth -3.0 m above surface 0.0" in refused.stderr
             assert watch.armed_seen and not watch.disarmed_while_armed_expected, watch.disarmed_while_armed_expected
             session_texts = watch.texts[:before_stop]
             assert not any(t.startswith("Failsafe: GCS lost") or "heartbeat lost" in t for t in session_texts), \

@@ -176,7 +176,7 @@ class FakeVehicle:
         elif isinstance(msg, SetPositionTargetLocalNed):
             s.position_targets.append((t, msg))
             if s.mode == Mode.GUIDED and not msg.type_mask & 7 and msg.position[2] < 0.0:
-                self._text(Severity.WARNING, f"{TARGET_REFUSED}depth {msg.position[2]:.1f} m above surface -0.1")
+                self._text(Severity.WARNING, f"{TARGET_REFUSED}depth {msg.position[2]:.1f} m above surface 0.0")
             elif s.mode == Mode.GUIDED and msg.frame == Frame.LOCAL_NED and not msg.type_mask & 7:
                 s.target_position = tuple(msg.position)
                 s.target_velocity = tuple(msg.velocity) if not msg.type_mask & 0x38 else (0.0, 0.0, 0.0)

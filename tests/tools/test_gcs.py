@@ -147,7 +147,7 @@ def test_a_rejected_target_fails_at_once_with_the_vehicles_reason(port, capsys):
     assert code == 1
     # at once: a heartbeat wait, the mode change and a stream period or two, not the 60 s timeout
     assert took < 10.0 and sent <= 4, (took, sent)
-    assert "stopped: Target refused: depth -3.0 m above surface -0.1" in capsys.readouterr().err
+    assert "stopped: Target refused: depth -3.0 m above surface 0.0" in capsys.readouterr().err
 
 
 def test_goto_stops_when_a_failsafe_disarms_the_vehicle_and_says_which(port, capsys):

@@ -383,7 +383,7 @@ def test_bad_target_is_rejected_with_text_and_the_previous_target_kept(rig):
     target(rig, 0.0, 0.0, -5.0)
     rig.tick()
     texts = rig.texts()
-    assert "Target refused: x/y/z is not finite" in texts and "Target refused: depth -5.0 m above surface -0.1" in texts
+    assert "Target refused: x/y/z is not finite" in texts and "Target refused: depth -5.0 m above surface 0.0" in texts
     assert rig.ap.mode.target.x_t == pytest.approx(before, abs=0.05)
 
 

@@ -51,7 +51,7 @@ def test_a_refused_target_repeated_by_a_stream_is_said_once_and_again_after_a_pa
         target(rig, 0.0, 0.0, -5.0)
         rig.tick(10)
     refusals = [t for t in rig.texts() if t.startswith("Target refused: ")]
-    assert refusals == ["Target refused: depth -5.0 m above surface -0.1"]
+    assert refusals == ["Target refused: depth -5.0 m above surface 0.0"]
     run(rig, 300)  # a pause longer than the window: a new attempt is told again
     target(rig, 0.0, 0.0, -5.0)
     rig.tick()
