@@ -34,6 +34,7 @@ import numpy as np
 from uuv_autopilot.csv_log import read_commented_csv
 from uuv_autopilot.estimation import StateEstimation, StateSource
 from uuv_autopilot.gnc.estimator import Aid, EkfHealth
+from uuv_autopilot.log_budget import LogBudget
 
 MAGIC = "# uuv-autopilot navigation log v1"
 
@@ -75,20 +76,34 @@ class TrueState(Protocol):
 
 
 class NavLogWriter:
-    """Appends one row per tick; ``close()`` is idempotent."""
+    """Appends one row per tick; ``close()`` is idempotent.
 
-    def __init__(self, path: str | os.PathLike, *, metadata: Mapping[str, str] | None = None) -> None:
+    As the controller log's: min_period_s thins the rows out (``--log-rate``), budget caps the bytes
+    (:class:`~uuv_autopilot.log_budget.LogBudget`, ``--log-max-mb``, shared with the other logs).
+    """
+
+    def __init__(self, path: str | os.PathLike, *, metadata: Mapping[str, str] | None = None,
+                 min_period_s: float = 0.0, budget: LogBudget | None = None) -> None:
+        if not (min_period_s >= 0.0 and math.isfinite(min_period_s)):
+            raise ValueError(f"navigation log period must be a finite number of seconds >= 0, got {min_period_s!r}")
         self.path = os.fspath(path)
+        self._min_period_s = min_period_s
+        self._last_time_s: float | None = None
+        self._budget = budget if budget is not None else LogBudget()
         self._file: TextIO | None = open(self.path, "w", newline="", encoding="utf-8")
-        self._file.write(MAGIC + "\n")
-        for key, value in (metadata or {}).items():
-            self._file.write(f"# {key}: {value}\n")
-        self._file.write(",".join(COLUMNS) + "\n")
+        head = [MAGIC] + [f"# {key}: {value}" for key, value in (metadata or {}).items()] + [",".join(COLUMNS)]
+        header = "\n".join(head) + "\n"
+        self._budget.charge(len(header))
+        self._file.write(header)
 
     def write(self, truth: TrueState, estimation: StateEstimation) -> None:
         """The row of one tick: the estimation as it stands after the tick's readings, and the tick's truth."""
         if self._file is None:
             raise ValueError(f"navigation log {self.path} is closed")
+        # half a microsecond of slack: the times are sums of periods, 0.1 s is not exact in binary
+        if self._last_time_s is not None and truth.time_s - self._last_time_s < self._min_period_s - 5e-7:
+            return
+        self._last_time_s = truth.time_s
         status = estimation.status
         health = -1 if status is None else HEALTH_CODES[status.health]
         missing = 0 if status is None else sum(MISSING_BITS[a] for a in status.missing)
@@ -105,7 +120,9 @@ class NavLogWriter:
         row = ((truth.time_s, float(estimation.source is StateSource.ESTIMATE), float(health), float(missing))
                + estimate + tuple(truth.position_ned_m) + tuple(truth.q) + tuple(truth.velocity_body_ms)
                + tuple(truth.rates_body_rads) + errors)
-        self._file.write(",".join(map(repr, row)) + "\n")
+        text = ",".join(map(repr, row)) + "\n"
+        if self._budget.take(len(text), f"navigation log {self.path}"):
+            self._file.write(text)
 
     def close(self) -> None:
         if self._file is not None:

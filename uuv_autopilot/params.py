@@ -158,7 +158,8 @@ _ARDUSUB_DEFS = (
        "Depth reading at the surface, as ArduSub (an altitude: -10 = 10 cm deep); SURFACE mode target, "
        "shallowest target"),
     _i("ARMING_CHECK", _I32, int(ArmingCheck.ALL), 0, 2**31 - 1, "",
-       "Pre-arm checks bitmask: 1:All, 16:State estimate (sim link), 32:Parameters, 8192:System (ESCs)"),
+       "Pre-arm checks bitmask: 1:All, 16:State estimate (sim link), 32:Parameters, "
+       "64:GCS heartbeat (SYSID_MYGCS), 8192:System (ESCs)"),
     _i("SCHED_LOOP_RATE", _I16, 100, 10, 1000, "Hz", "Control loop rate"),
 )
 

@@ -68,6 +68,7 @@ class AutopilotSnapshot:
     rawcommands_sent: int
     errors: int
     ekf: EkfStatus | None = None  # the estimator's, None before its first reading
+    last_failsafe: Failsafe | None = None  # the failsafe that triggered last since boot
 
 
 def status(s: AutopilotSnapshot) -> tm.StatusSnapshot:
@@ -182,5 +183,6 @@ def status_line(s: AutopilotSnapshot) -> str:
         f"att_err_deg={att:.3f} loop_hz={s.clock.rate_hz:.1f} overruns={s.clock.overruns} "
         f"work_us={s.clock.work_mean_s * 1e6:.0f} rawcommands={s.rawcommands_sent} "
         f"errors={s.errors} failsafes={active or '-'} "
+        f"last_failsafe={s.last_failsafe.value if s.last_failsafe else '-'} "
         f"mission={s.mission_current.seq}/{s.mission_current.total} ekf={'-' if s.ekf is None else s.ekf.health.value}"
     )

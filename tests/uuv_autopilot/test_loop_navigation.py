@@ -142,3 +142,20 @@ def test_readings_and_odometry_in_one_receive_belong_to_the_tick_they_precede(ma
     rig.ap.iterate()
     assert rig.ap.task_stats["navigation"].runs == ticks + 2
     assert rig.ap.estimation.time_s == pytest.approx(t_filter + 0.02)
+
+
+def test_the_navigation_log_keeps_to_the_log_rate_and_stops_at_the_shared_cap(make_rig, tmp_path):
+    from uuv_autopilot.log_budget import LogBudget
+    from uuv_autopilot.nav_log import NavLogWriter
+
+    thinned, capped = tmp_path / "thinned.csv", tmp_path / "capped.csv"
+    rig = make_rig(StateSource.TRUTH, nav_log=NavLogWriter(thinned, min_period_s=0.1))
+    rig.tick(100)
+    rig.ap.shutdown()
+    assert len(read_nav_log(thinned)["time_s"]) == 10  # 1 s at 10 rows/s
+    budget = LogBudget(20_000)
+    rig = make_rig(StateSource.TRUTH, nav_log=NavLogWriter(capped, budget=budget))
+    rig.tick(100)
+    rig.ap.shutdown()
+    assert capped.stat().st_size <= 20_000 and budget.spent
+    assert 0 < len(read_nav_log(capped)["time_s"]) < 100
