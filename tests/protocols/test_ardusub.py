@@ -84,7 +84,7 @@ def test_enum_values_match_the_dialect():
         assert getattr(mavlink, f"MAV_SEVERITY_{s.name}") == s.value
     for c in ardusub.Capability:
         assert getattr(mavlink, f"MAV_PROTOCOL_CAPABILITY_{c.name}") == c.value
-    names = {"GYRO_3D": "SENSOR_3D_GYRO", "ACCEL_3D": "SENSOR_3D_ACCEL", "AHRS": "AHRS"}
+    names = {"GYRO_3D": "SENSOR_3D_GYRO", "ACCEL_3D": "SENSOR_3D_ACCEL", "AHRS": "AHRS", "GEOFENCE": "GEOFENCE"}
     for s in ardusub.Sensor:
         assert getattr(mavlink, "MAV_SYS_STATUS_" + names.get(s.name, "SENSOR_" + s.name)) == s.value
     streams = {"EXT_STAT": "EXTENDED_STATUS", "RAW_SENS": "RAW_SENSORS", "RC_CHAN": "RC_CHANNELS",
