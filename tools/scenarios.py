@@ -79,12 +79,10 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TextIO
 
-import numpy as np
-
 from protocols.ardusub import Frame, Mode, MsgId, local_frame_position, local_frame_vector
 from protocols.errors import UuvError
 from tools.square_wave import PAPER_AXIS, PAPER_PERIOD_S, paper_angle_target_rad, paper_position_target_m
-from uuv_autopilot.csv_log import read_commented_csv, starts_with
+from uuv_autopilot.csv_log import CsvTable, read_commented_csv, starts_with
 from uuv_autopilot.gnc.attitude import error_angle, error_quaternion, from_axis_angle, from_euler, quat_mul, to_euler
 from uuv_autopilot.gnc.reference_attitude import AngleAxisReference
 from uuv_autopilot.gnc.reference_position import PositionReference, PositionTarget
@@ -686,22 +684,8 @@ def summary(result: RunResult) -> str:
 
 
 @dataclass(frozen=True)
-class ScenarioLog:
+class ScenarioLog(CsvTable):
     """A scenario CSV read back: metadata and one float array per column."""
-
-    path: str
-    metadata: tuple[tuple[str, str], ...]
-    names: tuple[str, ...]
-    data: np.ndarray
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        try:
-            return self.data[:, self.names.index(name)]
-        except ValueError:
-            raise KeyError(f"{self.path} has no column {name!r}") from None
-
-    def meta(self, key: str, default: str = "") -> str:
-        return dict(self.metadata).get(key, default)
 
 
 def is_scenario_log(path: str | os.PathLike) -> bool:

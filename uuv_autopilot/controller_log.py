@@ -31,9 +31,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TextIO
 
-import numpy as np
-
-from uuv_autopilot.csv_log import read_commented_csv, starts_with
+from uuv_autopilot.csv_log import CsvTable, read_commented_csv, starts_with
 from uuv_autopilot.gnc.controller import ControllerOutput, ControllerState
 from uuv_autopilot.log_budget import LogBudget
 
@@ -128,19 +126,8 @@ class ControllerLogWriter:
 
 
 @dataclass(frozen=True)
-class ControllerLog:
+class ControllerLog(CsvTable):
     """A controller log read back: metadata and one float array per column."""
-
-    path: str
-    metadata: tuple[tuple[str, str], ...]
-    names: tuple[str, ...]
-    data: np.ndarray  # rows x columns
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        try:
-            return self.data[:, self.names.index(name)]
-        except ValueError:
-            raise KeyError(f"{self.path} has no column {name!r}; it has {', '.join(self.names)}") from None
 
     def prefixed(self, prefix: str) -> tuple[str, ...]:
         return tuple(n for n in self.names if n.startswith(prefix))

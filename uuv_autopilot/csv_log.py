@@ -10,10 +10,30 @@ from __future__ import annotations
 
 import csv
 import os
+from dataclasses import dataclass
 
 import numpy as np
 
 from protocols.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class CsvTable:
+    """A log read back: its metadata and one float array per column (``log["name"]``)."""
+
+    path: str
+    metadata: tuple[tuple[str, str], ...]
+    names: tuple[str, ...]
+    data: np.ndarray  # rows x columns
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.data[:, self.names.index(name)]
+        except ValueError:
+            raise KeyError(f"{self.path} has no column {name!r}; it has {', '.join(self.names)}") from None
+
+    def meta(self, key: str, default: str = "") -> str:
+        return dict(self.metadata).get(key, default)
 
 
 def starts_with(path: str | os.PathLike, magic: str) -> bool:

@@ -29,9 +29,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Protocol, TextIO
 
-import numpy as np
-
-from uuv_autopilot.csv_log import read_commented_csv
+from uuv_autopilot.csv_log import CsvTable, read_commented_csv
 from uuv_autopilot.estimation import StateEstimation, StateSource
 from uuv_autopilot.gnc.estimator import Aid, EkfHealth
 from uuv_autopilot.log_budget import LogBudget
@@ -131,19 +129,8 @@ class NavLogWriter:
 
 
 @dataclass(frozen=True)
-class NavLog:
+class NavLog(CsvTable):
     """A navigation log read back: metadata and one float array per column."""
-
-    path: str
-    metadata: tuple[tuple[str, str], ...]
-    names: tuple[str, ...]
-    data: np.ndarray
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        try:
-            return self.data[:, self.names.index(name)]
-        except ValueError:
-            raise KeyError(f"{self.path} has no column {name!r}; it has {', '.join(self.names)}") from None
 
 
 def read_nav_log(path: str | os.PathLike) -> NavLog:
