@@ -65,8 +65,8 @@ Streams (:class:`StreamGroup`, ArduSub defaults)
     EXTRA1 and the two target messages in EXT_STAT, which ArduPilot streams only
     on request).
 Failsafes
-    FS_GCS_ENABLE (:class:`FsGcsAction`), FS_PILOT_INPUT (:class:`FsPilotAction`)
-    use ArduSub's values. ARMING_CHECK bits follow ArduPilot's positions where
+    FS_GCS_ENABLE (:class:`FsGcsAction`), FS_PILOT_INPUT (:class:`FsPilotAction`),
+    FS_EKF_ACTION (:class:`FsEkfAction`) use ArduSub's values. ARMING_CHECK bits follow ArduPilot's positions where
     the meaning matches (:class:`ArmingCheck`).
 Signing
     As ArduPilot: with a key, only correctly signed packets are accepted, except
@@ -384,6 +384,14 @@ class FsGcsAction(enum.IntEnum):
 
 class FsPilotAction(enum.IntEnum):
     """FS_PILOT_INPUT values (ArduSub)."""
+
+    DISABLED = 0
+    WARN_ONLY = 1
+    DISARM = 2
+
+
+class FsEkfAction(enum.IntEnum):
+    """FS_EKF_ACTION values (ArduSub; its default is DISABLED)."""
 
     DISABLED = 0
     WARN_ONLY = 1

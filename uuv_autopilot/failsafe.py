@@ -23,11 +23,24 @@ PILOT_INPUT   no MANUAL_CONTROL for FS_PILOT_TIMEOUT in a  neutral sticks; FS_PI
 TARGET        GUIDED target stream silent for              hold the last target (rates zeroed)
               UUV_TGT_TIMEOUT while the last target moves
               (velocity, acceleration, rates, a trajectory)
+EKF           two of the EKF's variance ratios (compass,   FS_EKF_ACTION: 1 warn, 2 disarm; "EKF variance"
+              velocity, horizontal position; those of      once per episode; clears after as long below
+              EKF_STATUS_REPORT) at or over FS_EKF_THRESH
+              for EKF_CHECK_S, armed, flying on the
+              estimate
 ============  ===========================================  ==============================================
 
 A position or attitude target that does not move needs no refreshing: GUIDED
 holds it (as ArduSub does), so a single target, or a stream of the same one
 that stops, is no failsafe; only a target whose motion would run on is.
+
+The EKF check is ArduSub's (its wiki's "any two of the variances for compass,
+position or velocity higher than FS_EKF_THRESH for 1 second"; under water the
+position ratio is GPS's and stays low, so it is compass and velocity, as
+ArduSub's ekf_check has it). An estimate the filter itself calls unusable is no
+pose at all: the loop then gets no fresh state and SIM_STATE acts, as for a
+silent plant; an aid that stops (a DVL without lock) only degrades the filter,
+which dead-reckons, and is no failsafe by itself.
 
 Each trigger and each recovery is announced once (STATUSTEXT); the active set
 goes into SYS_STATUS health and HEARTBEAT.system_status. A failsafe that
@@ -41,9 +54,10 @@ import enum
 import math
 from dataclasses import dataclass
 
-from protocols.ardusub import FsGcsAction, FsPilotAction, Mode, Severity
+from protocols.ardusub import FsEkfAction, FsGcsAction, FsPilotAction, Mode, Severity
 
 GCS_WARN_PERIOD_S = 30.0
+EKF_CHECK_S = 1.0  # ArduSub: ten 10 Hz checks over the threshold trigger, as many under it clear
 
 
 class Failsafe(enum.Enum):
@@ -52,6 +66,7 @@ class Failsafe(enum.Enum):
     GCS = "gcs"
     PILOT_INPUT = "pilot_input"
     TARGET = "target"
+    EKF = "ekf"
 
 
 @dataclass(frozen=True)
@@ -63,12 +78,16 @@ class FailsafeSettings:
     target_timeout_s: float = 3.0  # UUV_TGT_TIMEOUT
     state_timeout_s: float = 0.5  # UUV_SIM_TIMEOUT
     gcs_sysid: int = 255  # SYSID_MYGCS: the ground station whose heartbeats are awaited
+    ekf_action: FsEkfAction = FsEkfAction.DISABLED  # FS_EKF_ACTION (ArduSub's default)
+    ekf_thresh: float = 0.8  # FS_EKF_THRESH; <= 0 disables the check, as ArduSub
 
     def __post_init__(self) -> None:
         for name in ("gcs_timeout_s", "pilot_timeout_s", "target_timeout_s", "state_timeout_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"{name} must be a finite time > 0 s, got {v!r}")
+        if not math.isfinite(self.ekf_thresh):
+            raise ValueError(f"ekf_thresh (FS_EKF_THRESH) must be finite, e.g. 0.8, got {self.ekf_thresh!r}")
 
 
 @dataclass(frozen=True)
@@ -85,6 +104,20 @@ class FailsafeInputs:
     last_pilot_s: float | None  # later of last MANUAL_CONTROL, arming, mode entry
     last_target_s: float | None  # last accepted GUIDED target since entering GUIDED
     target_moves: bool = False  # the GUIDED target moves on by itself (velocity, acceleration, rates)
+    ekf_variances: EkfVariances | None = None  # the EKF's ratios when flying on the estimate; None otherwise
+
+
+@dataclass(frozen=True)
+class EkfVariances:
+    """The variance ratios of EKF_STATUS_REPORT the EKF check looks at (1: on the innovation gate)."""
+
+    compass: float
+    velocity: float
+    position: float  # horizontal
+
+    def over(self, thresh: float) -> bool:
+        """Two of the three at or over ``thresh`` (ArduSub's EKF failsafe)."""
+        return sum(v >= thresh for v in (self.compass, self.velocity, self.position)) >= 2
 
 
 @dataclass(frozen=True)
@@ -123,6 +156,8 @@ class FailsafeMonitor:
         self._gcs_warned_s: float | None = None
         self._pilot_triggered = False
         self._target_lost = False
+        self._ekf_bad = False
+        self._ekf_since_s: float | None = None  # since when the check's verdict differs from _ekf_bad
         self.trigger_counts = {f: 0 for f in Failsafe}
         self.last_triggered: Failsafe | None = None  # the failsafe that triggered last (the status line shows it)
 
@@ -238,6 +273,30 @@ class FailsafeMonitor:
             say.append(Announcement(Severity.WARNING, "Failsafe: target stream lost, holding"))
         if self._target_lost:
             active.add(Failsafe.TARGET)
+
+        # EKF variances: a verdict held for EKF_CHECK_S flips the state (both ways), as ArduSub's counter
+        v = i.ekf_variances
+        checked = s.ekf_action is not FsEkfAction.DISABLED and s.ekf_thresh > 0.0 and i.armed and v is not None
+        over = checked and v is not None and v.over(s.ekf_thresh)
+        if over == self._ekf_bad or (not checked and not self._ekf_bad):
+            self._ekf_since_s = None
+        elif self._ekf_since_s is None:
+            self._ekf_since_s = now
+        if self._ekf_since_s is not None and (now - self._ekf_since_s >= EKF_CHECK_S or not i.armed):
+            self._ekf_since_s = None
+            self._ekf_bad = over
+            if over:
+                self.trigger_counts[Failsafe.EKF] += 1
+                self.last_triggered = Failsafe.EKF
+                if s.ekf_action is FsEkfAction.DISARM:
+                    disarm, disarm_reason = True, disarm_reason or "EKF variance"
+                    say.append(Announcement(Severity.CRITICAL, "Failsafe: EKF variance, disarming"))
+                else:
+                    say.append(Announcement(Severity.CRITICAL, "Failsafe: EKF variance (warn only)"))
+            elif i.armed:
+                say.append(Announcement(Severity.INFO, "EKF variance cleared"))
+        if self._ekf_bad:
+            active.add(Failsafe.EKF)
 
         return FailsafeDecision(
             active=frozenset(active),

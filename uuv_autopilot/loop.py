@@ -117,7 +117,7 @@ from uuv_autopilot.commands import (
     handle_set_mode,
 )
 from uuv_autopilot.estimation import StateEstimation, StateSource
-from uuv_autopilot.failsafe import FailsafeDecision, FailsafeInputs, FailsafeMonitor
+from uuv_autopilot.failsafe import EkfVariances, FailsafeDecision, FailsafeInputs, FailsafeMonitor
 from uuv_autopilot.gnc.controller import ControllerOutput, ControllerState
 from uuv_autopilot.gnc.geo import GlobalOrigin
 from uuv_autopilot.interfaces import ControllerLog, GcsLinks, IntervalScheduler, NavigationLog, SimLink, ThrusterBus
@@ -850,6 +850,7 @@ class Autopilot:
                 last_pilot_s=last_pilot,
                 last_target_s=self.target_wall_s,
                 target_moves=isinstance(self.mode, GuidedMode) and self._mode_entered and self.mode.target_moves,
+                ekf_variances=self._ekf_variances(),
             )
         )
         self.decision = d
@@ -864,6 +865,14 @@ class Autopilot:
         if d.pilot_neutral:
             self.pilot = PilotInput()
         self.failed = frozenset(self._thruster_of_esc[e] for e in d.failed_escs if e in self._thruster_of_esc)
+
+    def _ekf_variances(self) -> EkfVariances | None:
+        """The EKF check's ratios: only when the vehicle flies on the estimate and the filter has aligned."""
+        est = self.estimation
+        s = est.status
+        if est.source is not StateSource.ESTIMATE or s is None or not s.aligned:
+            return None
+        return EkfVariances(s.compass_variance, s.velocity_variance, s.pos_horiz_variance)
 
     # ------------------------------------------------------------------ tasks: control
 

@@ -34,7 +34,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from protocols.ardusub import ArmingCheck, FsGcsAction, FsPilotAction, StreamGroup
+from protocols.ardusub import ArmingCheck, FsEkfAction, FsGcsAction, FsPilotAction, StreamGroup
 from protocols.errors import ConfigError
 from uuv_autopilot.atomic_file import atomic_write, checked_lines, with_crc_trailer
 from uuv_autopilot.gnc.lyapunov_w import WKind
@@ -144,6 +144,10 @@ _ARDUSUB_DEFS = (
     _i("FS_PILOT_INPUT", _I8, int(FsPilotAction.DISARM), 0, 2, "",
        "Pilot input loss action: " + _enum_text(FsPilotAction)),
     _f("FS_PILOT_TIMEOUT", 3.0, 0.1, 3.0, "s", "Time without MANUAL_CONTROL in pilot modes before the pilot failsafe"),
+    _i("FS_EKF_ACTION", _I8, int(FsEkfAction.DISABLED), 0, 2, "",
+       "EKF failsafe action (flying on the estimate): " + _enum_text(FsEkfAction)),
+    _f("FS_EKF_THRESH", 0.8, 0.0, 1.0, "",
+       "EKF failsafe variance threshold: two of compass, velocity, position over it for 1 s; 0 disables"),
     _f("WPNAV_SPEED", 100.0, 5.0, 500.0, "cm/s", "Horizontal speed limit of the position reference"),
     _f("WPNAV_SPEED_UP", 50.0, 5.0, 500.0, "cm/s", "Ascent speed limit of the position reference"),
     _f("WPNAV_SPEED_DN", 50.0, 5.0, 500.0, "cm/s", "Descent speed limit of the position reference"),

@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from protocols.ardusub import FsGcsAction, FsPilotAction
+from protocols.ardusub import FsEkfAction, FsGcsAction, FsPilotAction
 from uuv_autopilot.failsafe import FailsafeSettings
 from uuv_autopilot.gnc import tuning
 from uuv_autopilot.gnc.actuator import RotorLagCompensator
@@ -285,6 +285,8 @@ def failsafe_settings(p: ParamSnapshot) -> FailsafeSettings:
         target_timeout_s=float(p.get("UUV_TGT_TIMEOUT")),
         state_timeout_s=float(p.get("UUV_SIM_TIMEOUT")),
         gcs_sysid=int(p.get("SYSID_MYGCS")),
+        ekf_action=FsEkfAction(int(p.get("FS_EKF_ACTION"))),
+        ekf_thresh=float(p.get("FS_EKF_THRESH")),
     )
 
 

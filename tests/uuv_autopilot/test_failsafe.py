@@ -4,8 +4,8 @@ import dataclasses
 
 import pytest
 
-from protocols.ardusub import FsGcsAction, FsPilotAction, Mode
-from uuv_autopilot.failsafe import Failsafe, FailsafeInputs, FailsafeMonitor, FailsafeSettings
+from protocols.ardusub import FsEkfAction, FsGcsAction, FsPilotAction, Mode
+from uuv_autopilot.failsafe import EkfVariances, Failsafe, FailsafeInputs, FailsafeMonitor, FailsafeSettings
 
 ALIVE = (True,) * 4
 BASE = FailsafeInputs(
@@ -154,3 +154,60 @@ def test_a_disarming_failsafe_names_itself_and_the_awaited_gcs():
 def test_settings_refuse_non_positive_timeouts():
     with pytest.raises(ValueError, match="gcs_timeout_s"):
         FailsafeSettings(gcs_timeout_s=0.0)
+
+
+BAD_EKF = EkfVariances(compass=0.9, velocity=1.2, position=0.0)
+
+
+def test_the_ekf_failsafe_is_off_by_default_as_in_ardusub():
+    m = FailsafeMonitor()
+    assert m.settings.ekf_action is FsEkfAction.DISABLED and m.settings.ekf_thresh == pytest.approx(0.8)
+    for k in range(30):
+        d = m.update(at(now_s=10.0 + 0.1 * k, last_state_s=10.0 + 0.1 * k, ekf_variances=BAD_EKF))
+    assert Failsafe.EKF not in d.active and not d.disarm
+
+
+@pytest.mark.parametrize(("variances", "over"), [
+    (EkfVariances(0.8, 0.8, 0.0), True),  # at the threshold counts, as ArduSub's >=
+    (EkfVariances(0.0, 0.9, 0.9), True),
+    (EkfVariances(5.0, 0.1, 0.1), False),  # one bad ratio alone is no failsafe
+    (EkfVariances(0.79, 0.79, 0.79), False),
+])
+def test_two_of_the_three_variance_ratios_at_or_over_the_threshold_make_the_ekf_check_fail(variances, over):
+    assert variances.over(0.8) is over
+
+
+def test_the_ekf_failsafe_disarms_after_one_second_over_and_names_itself():
+    m = FailsafeMonitor(FailsafeSettings(ekf_action=FsEkfAction.DISARM))
+    first = m.update(at(ekf_variances=BAD_EKF))
+    almost = m.update(at(now_s=10.99, last_state_s=10.99, ekf_variances=BAD_EKF))
+    assert not first.disarm and not almost.disarm and Failsafe.EKF not in almost.active
+    d = m.update(at(now_s=11.0, last_state_s=11.0, ekf_variances=BAD_EKF))
+    assert d.disarm and d.disarm_reason == "EKF variance" and Failsafe.EKF in d.active
+    assert texts(d) == ["Failsafe: EKF variance, disarming"] and m.last_triggered is Failsafe.EKF
+    after = m.update(at(now_s=11.1, last_state_s=11.1, armed=False, ekf_variances=BAD_EKF))
+    assert not after.disarm and not after.announcements and Failsafe.EKF not in after.active
+
+
+def test_a_warn_only_ekf_failsafe_stays_until_the_ratios_are_a_second_below_and_says_so_once_each_way():
+    m = FailsafeMonitor(FailsafeSettings(ekf_action=FsEkfAction.WARN_ONLY))
+    good = EkfVariances(0.1, 0.1, 0.0)
+    said = []
+    for k in range(40):  # 2 s bad, then 2 s good, at 10 Hz
+        t = 10.0 + 0.1 * k
+        d = m.update(at(now_s=t, last_state_s=t, ekf_variances=BAD_EKF if k < 20 else good))
+        said += texts(d)
+        assert not d.disarm
+        if k == 25:
+            assert Failsafe.EKF in d.active  # below for only half a second
+    assert said == ["Failsafe: EKF variance (warn only)", "EKF variance cleared"]
+    assert Failsafe.EKF not in d.active
+
+
+def test_a_threshold_of_zero_or_no_estimate_flown_disables_the_ekf_check():
+    for settings, variances in ((FailsafeSettings(ekf_action=FsEkfAction.DISARM, ekf_thresh=0.0), BAD_EKF),
+                                (FailsafeSettings(ekf_action=FsEkfAction.DISARM), None)):
+        m = FailsafeMonitor(settings)
+        for k in range(30):
+            d = m.update(at(now_s=10.0 + 0.1 * k, last_state_s=10.0 + 0.1 * k, ekf_variances=variances))
+            assert not d.disarm and Failsafe.EKF not in d.active

@@ -3,15 +3,18 @@ check on the estimator, EKF_STATUS_REPORT, the navigation log. The rig of test_l
 real GroundStation on loopback, in-process fakes of the sim and CAN links), with the plant's sensor models
 reading a vehicle at rest 2 m deep."""
 
+import dataclasses
 import math
 
 import pytest
 from test_loop import VEHICLE, Rig, odometry
 
 from protocols.ardusub import EkfFlag, Mode, Result
+from protocols.sensor_samples import DvlSample, MagSample
 from sitl.sensors import SensorBank, TrueMotion
 from uuv_autopilot.clock import LockstepClock
 from uuv_autopilot.estimation import StateSource
+from uuv_autopilot.failsafe import Failsafe
 from uuv_autopilot.loop import Autopilot
 from uuv_autopilot.nav_log import read_nav_log
 
@@ -24,8 +27,8 @@ TRUTH_NED_M = (3.0, 1.0, DEPTH_M)
 class SensorRig(Rig):
     """Rig with the loop flying on ``source``; each tick queues the sensors' readings of its period first."""
 
-    def __init__(self, source: StateSource, nav_log=None) -> None:
-        super().__init__()
+    def __init__(self, source: StateSource, nav_log=None, params=()) -> None:
+        super().__init__(params=params)
         wall = lambda: self.t[0]  # noqa: E731
         self.ap = Autopilot(vehicle=VEHICLE, params=self.store, gcs=self.gcs, sim=self.sim, can=self.can,
                             clock=LockstepClock(now=wall), rate_hz=100.0, wall=wall, unix=lambda: 1.7e9,
@@ -33,6 +36,7 @@ class SensorRig(Rig):
         self.bank = SensorBank(VEHICLE.vehicle, floor_depth_m=10.0, seed=3)
         self.k = 0  # physics steps at 400 Hz read so far
         self.sensors_on = True
+        self.alter = lambda sample: sample  # a sensor fault: the reading sent instead, None for none
 
     def tick(self, n=1, position=TRUTH_NED_M, **kw):
         for _ in range(n):
@@ -40,7 +44,8 @@ class SensorRig(Rig):
                 while self.k <= round(self.sim_t * 400.0):
                     r = self.bank.update(TrueMotion(self.k / 400.0, (0.0, 0.0, DEPTH_M, 1.0, 0.0, 0.0, 0.0)
                                                     + (0.0,) * 6, (0.0,) * 6))
-                    self.sim.queue += [s for s in (r.imu, r.magnetometer, r.pressure, r.dvl, r.gps) if s is not None]
+                    sent = (self.alter(s) for s in (r.imu, r.magnetometer, r.pressure, r.dvl, r.gps) if s is not None)
+                    self.sim.queue += [s for s in sent if s is not None]
                     self.k += 1
             else:
                 self.k = round(self.sim_t * 400.0) + 1
@@ -159,3 +164,73 @@ def test_the_navigation_log_keeps_to_the_log_rate_and_stops_at_the_shared_cap(ma
     rig.ap.shutdown()
     assert capped.stat().st_size <= 20_000 and budget.spent
     assert 0 < len(read_nav_log(capped)["time_s"]) < 100
+
+
+def lying_dvl_and_compass(sample):
+    """A DVL 0.5 m/s off and a compass turned 90 deg: both fail the innovation gate, their ratios go over 1."""
+    if isinstance(sample, DvlSample):
+        v = sample.velocity_ms
+        return dataclasses.replace(sample, velocity_ms=(v[0] + 0.5, v[1], v[2]))
+    if isinstance(sample, MagSample):
+        m = sample.field_ut
+        return dataclasses.replace(sample, field_ut=(-m[1], m[0], m[2]))
+    return sample
+
+
+def armed_on(make_rig, source, *params):
+    rig = make_rig(source, params=params)
+    rig.tick(300)  # past the alignment
+    assert rig.command(176, 1, Mode.GUIDED) == Result.ACCEPTED
+    assert rig.command(400, 1) == Result.ACCEPTED
+    return rig
+
+
+def test_with_fs_ekf_action_2_a_lying_dvl_and_compass_disarm_the_vehicle_after_a_second_over_the_threshold(
+        make_rig):
+    rig = armed_on(make_rig, StateSource.ESTIMATE, ("FS_EKF_ACTION", 2))
+    rig.alter = lying_dvl_and_compass
+    rig.tick(50)  # half a second over: not yet (ArduSub's one second)
+    assert rig.ap.armed
+    rig.tick(150)
+    assert not rig.ap.armed
+    assert "Failsafe: EKF variance, disarming" in rig.texts()
+    assert any("Disarmed by failsafe: EKF variance" in t for t in rig.texts())
+    assert rig.ap.failsafes.last_triggered is Failsafe.EKF
+    report = rig.client.of_type("EKF_STATUS_REPORT")[-1]
+    assert report.velocity_variance >= 0.8 and report.compass_variance >= 0.8
+
+
+def test_with_fs_ekf_action_1_the_ekf_failsafe_warns_keeps_flying_and_clears_when_the_sensors_agree_again(make_rig):
+    rig = armed_on(make_rig, StateSource.ESTIMATE, ("FS_EKF_ACTION", 1))
+    rig.alter = lying_dvl_and_compass
+    rig.tick(200)
+    assert rig.ap.armed and Failsafe.EKF in rig.ap.decision.active
+    assert rig.texts().count("Failsafe: EKF variance (warn only)") == 1
+    rig.alter = lambda sample: sample
+    rig.tick(300)
+    assert rig.ap.armed and Failsafe.EKF not in rig.ap.decision.active
+    assert "EKF variance cleared" in rig.texts()
+
+
+@pytest.mark.parametrize(("source", "action"), [(StateSource.ESTIMATE, 0), (StateSource.TRUTH, 2)])
+def test_the_ekf_failsafe_acts_only_when_enabled_and_only_on_the_estimate_flown(make_rig, source, action):
+    rig = armed_on(make_rig, source, ("FS_EKF_ACTION", action))
+    rig.alter = lying_dvl_and_compass
+    rig.tick(200)
+    assert rig.ap.armed and Failsafe.EKF not in rig.ap.decision.active
+    assert not any("EKF variance" in t for t in rig.texts())
+
+
+def test_a_dvl_stream_that_stops_degrades_the_estimate_to_dead_reckoning_and_is_no_ekf_failsafe(make_rig):
+    rig = armed_on(make_rig, StateSource.ESTIMATE, ("FS_EKF_ACTION", 2))
+    rig.alter = lambda sample: None if isinstance(sample, DvlSample) else sample
+    rig.tick(400)  # 4 s: beyond the DVL's 2 s timeout
+    assert "EKF degraded: no dvl" in rig.texts()
+    assert rig.ap.armed and rig.ap.tick.pose is not None and rig.ap.tick.output is not None
+    assert Failsafe.EKF not in rig.ap.decision.active
+    sigma = rig.ap.estimation.status.horizontal_sigma_m
+    rig.tick(100)
+    assert rig.ap.estimation.status.horizontal_sigma_m > sigma  # dead reckoning: the covariance grows
+    rig.alter = lambda sample: sample
+    rig.tick(100)
+    assert rig.texts()[-1] == "EKF healthy" and rig.ap.armed
