@@ -461,6 +461,8 @@ class MsgId(enum.IntEnum):
     SYS_STATUS = 1
     SYSTEM_TIME = 2
     SET_MODE = 11
+    GPS_RAW_INT = 24
+    RAW_IMU = 27
     PARAM_REQUEST_READ = 20
     PARAM_REQUEST_LIST = 21
     PARAM_VALUE = 22
@@ -487,6 +489,8 @@ class MsgId(enum.IntEnum):
     SET_POSITION_TARGET_GLOBAL_INT = 86
     RADIO_STATUS = 109
     TIMESYNC = 111
+    DISTANCE_SENSOR = 132
+    SCALED_PRESSURE2 = 137
     AUTOPILOT_VERSION = 148
     RADIO = 166
     EKF_STATUS_REPORT = 193
@@ -530,7 +534,10 @@ MAV_DATA_STREAM_ALL = 0
 DATA_STREAM_GROUPS = {g.data_stream_id: g for g in StreamGroup if g.data_stream_id is not None}
 
 MESSAGE_GROUPS: dict[int, StreamGroup] = {
+    MsgId.RAW_IMU: StreamGroup.RAW_SENS,
+    MsgId.SCALED_PRESSURE2: StreamGroup.RAW_SENS,
     MsgId.SYS_STATUS: StreamGroup.EXT_STAT,
+    MsgId.GPS_RAW_INT: StreamGroup.EXT_STAT,
     MsgId.NAMED_VALUE_FLOAT: StreamGroup.EXT_STAT,
     MsgId.POSITION_TARGET_LOCAL_NED: StreamGroup.EXT_STAT,
     MsgId.ATTITUDE_TARGET: StreamGroup.EXT_STAT,
@@ -545,6 +552,7 @@ MESSAGE_GROUPS: dict[int, StreamGroup] = {
     MsgId.VFR_HUD: StreamGroup.EXTRA2,
     MsgId.SYSTEM_TIME: StreamGroup.EXTRA3,
     MsgId.EKF_STATUS_REPORT: StreamGroup.EXTRA3,
+    MsgId.DISTANCE_SENSOR: StreamGroup.EXTRA3,
 }
 
 # Streamed outside the SRn_ groups: default interval in seconds (0 = on request only).

@@ -34,6 +34,7 @@ import enum
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TypeVar
 
 from protocols.ardusub import Severity
 from protocols.sensor_samples import SensorSample
@@ -44,6 +45,8 @@ from uuv_autopilot.navigation import Navigator
 #: the filter's health is taken at most this often (filter time): its timeouts are seconds, and status()
 #: costs about a third of the four IMU propagations of a 100 Hz tick
 STATUS_PERIOD_S = 0.1
+
+S = TypeVar("S", bound=SensorSample)
 
 
 class StateSource(enum.Enum):
@@ -73,9 +76,15 @@ class StateEstimation:
         self.dropped = 0  # readings not newer than their sensor's last
         self.status: EkfStatus | None = None  # after the last update; None before the first reading
         self._announced: tuple[EkfHealth, frozenset] | None = None
+        self.latest: dict[type, SensorSample] = {}  # the last reading fed, per sensor (the GCS link reports them)
 
     def add(self, sample: SensorSample) -> None:
         self._queue.append(sample)
+
+    def latest_of(self, kind: type[S]) -> S | None:
+        """The last reading of that sensor fed to the filter; None before the first (or since a reset)."""
+        sample = self.latest.get(kind)
+        return sample if isinstance(sample, kind) else None
 
     def discard_pending(self) -> None:
         """Forget the queued readings (those of a plant that has since restarted)."""
@@ -85,6 +94,7 @@ class StateEstimation:
         """A new plant: the filter aligns again from its next readings (the queue stays: they are the new plant's)."""
         self.navigator.reset()
         self._last_time.clear()
+        self.latest.clear()
         self.samples = 0
         self.status = None
         self._announced = None
@@ -99,6 +109,7 @@ class StateEstimation:
                     self.dropped += 1
                     continue
                 last[kind] = sample.time_s
+                self.latest[kind] = sample
                 nav.feed(sample)
                 self.samples += 1
             self._queue.clear()

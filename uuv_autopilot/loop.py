@@ -95,6 +95,7 @@ from protocols.ardusub import (
     Result,
     Severity,
 )
+from protocols.sensor_samples import DvlSample, GpsSample, ImuSample, MagSample, PressureSample
 from protocols.simlink import SimState, time_usec_from_s
 from uuv_autopilot import status as st
 from uuv_autopilot import telemetry as tm
@@ -153,6 +154,7 @@ from uuv_autopilot.modes import (
 )
 from uuv_autopilot.modes.auto import AutoMode, HomeSet, ItemReached, MissionText
 from uuv_autopilot.params import ParamStore
+from uuv_autopilot.sensor_telemetry import SensorReadings
 from uuv_autopilot.settings import AutopilotSettings, VehicleContext, autopilot_settings, build_controller
 from uuv_autopilot.targets import Rejected, attitude_target, global_position_target, local_position_target
 
@@ -980,7 +982,22 @@ class Autopilot:
             errors=self.errors,
             ekf=self.estimation.status,
             last_failsafe=self.failsafes.last_triggered,
+            readings=self._readings(),
         )
+
+    def _readings(self) -> SensorReadings | None:
+        """The latest reading of each sensor for the GCS link; the compass through the navigator's calibration."""
+        est = self.estimation
+        if not est.latest:
+            return None
+        nav = est.navigator
+        mag = est.latest_of(MagSample)
+        if mag is not None:
+            o, m = nav.mag_offsets_ut, mag.field_ut
+            mag = MagSample(mag.time_s, (m[0] - o[0], m[1] - o[1], m[2] - o[2]))
+        dvl = nav.sensors.dvl
+        return SensorReadings(est.latest_of(ImuSample), mag, est.latest_of(PressureSample), est.latest_of(DvlSample),
+                              est.latest_of(GpsSample), dvl.min_altitude_m, dvl.max_altitude_m)
 
     def _telemetry(self) -> None:
         self.gcs.send_telemetry(self._wall() - self.boot_wall_s, st.telemetry_frame(self.snapshot()))

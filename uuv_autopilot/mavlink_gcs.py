@@ -46,6 +46,13 @@ from uuv_autopilot.mavlink_messages import (
 )
 from uuv_autopilot.mission.encode import encode_mission_current
 from uuv_autopilot.params import MAX_GCS_LINKS, ParamProtocol, ParamStore, Value
+from uuv_autopilot.sensor_telemetry import (
+    SensorReadings,
+    encode_distance_sensor,
+    encode_gps_raw_int,
+    encode_raw_imu,
+    encode_scaled_pressure2,
+)
 from uuv_autopilot.telemetry import (
     TelemetryFrame,
     TelemetryScheduler,
@@ -73,6 +80,12 @@ from uuv_autopilot.telemetry import (
 )
 
 Encoder = Callable[[Any], Any]
+_SENSOR_ENCODERS: dict[int, Callable[[Any, float, SensorReadings], Any]] = {
+    MsgId.RAW_IMU: encode_raw_imu,
+    MsgId.SCALED_PRESSURE2: encode_scaled_pressure2,
+    MsgId.GPS_RAW_INT: encode_gps_raw_int,
+    MsgId.DISTANCE_SENSOR: encode_distance_sensor,
+}
 
 
 def _encode(msg_id: int, mav: Any, f: TelemetryFrame) -> list[Any]:
@@ -104,6 +117,11 @@ def _encode(msg_id: int, mav: Any, f: TelemetryFrame) -> list[Any]:
         return [encode_ekf_status_report(mav, f.ekf)] if f.ekf is not None else []
     if msg_id == MsgId.MISSION_CURRENT:
         return [encode_mission_current(mav, f.mission_current)] if f.mission_current is not None else []
+    if msg_id in _SENSOR_ENCODERS:
+        if f.readings is None:
+            return []
+        msg = _SENSOR_ENCODERS[msg_id](mav, f.time_s, f.readings)
+        return [] if msg is None else [msg]
     if msg_id in (MsgId.POSITION_TARGET_LOCAL_NED, MsgId.ATTITUDE_TARGET):
         if f.reference is None:
             return []

@@ -24,6 +24,7 @@ from uuv_autopilot.gnc.estimator import Aid, EkfHealth, EkfStatus
 from uuv_autopilot.gnc.geo import GlobalOrigin
 from uuv_autopilot.gnc.vec import Vec3
 from uuv_autopilot.mission.protocol import CurrentOut
+from uuv_autopilot.sensor_telemetry import SensorReadings
 from uuv_autopilot.telemetry import TelemetryFrame
 
 
@@ -69,6 +70,7 @@ class AutopilotSnapshot:
     errors: int
     ekf: EkfStatus | None = None  # the estimator's, None before its first reading
     last_failsafe: Failsafe | None = None  # the failsafe that triggered last since boot
+    readings: SensorReadings | None = None  # the latest reading of each sensor; None before the first
 
 
 def status(s: AutopilotSnapshot) -> tm.StatusSnapshot:
@@ -165,6 +167,7 @@ def telemetry_frame(s: AutopilotSnapshot) -> TelemetryFrame:
         mission_current=s.mission_current,
         uid=s.uid,
         ekf=None if s.ekf is None else ekf_report(s.ekf),
+        readings=s.readings,
     )
 
 

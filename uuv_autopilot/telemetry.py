@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from protocols.ardusub import (
     ARDUSUB_COMPAT_VERSION,
@@ -53,6 +53,9 @@ from uuv_autopilot.gnc.vec import Quat, Vec3
 from uuv_autopilot.mavlink_messages import RequestDataStream, Timesync
 from uuv_autopilot.mission.protocol import CurrentOut
 from uuv_autopilot.params import ParamStore, ParamValueOut, Value
+
+if TYPE_CHECKING:
+    from uuv_autopilot.sensor_telemetry import SensorReadings
 
 STATUSTEXT_LEN = 50
 NAMED_VALUE_LEN = 10
@@ -140,6 +143,7 @@ class TelemetryFrame:
     mission_current: CurrentOut | None = None
     uid: int = 0
     ekf: EkfReport | None = None  # None: the estimator has had no readings
+    readings: SensorReadings | None = None  # the latest of each sensor; None: no reading yet
 
 
 def _boot_ms(time_s: float) -> int:

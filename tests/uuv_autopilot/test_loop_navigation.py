@@ -7,6 +7,7 @@ import dataclasses
 import math
 
 import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from test_loop import VEHICLE, Rig, odometry
 
 from protocols.ardusub import EkfFlag, Mode, Result
@@ -234,3 +235,27 @@ def test_a_dvl_stream_that_stops_degrades_the_estimate_to_dead_reckoning_and_is_
     rig.alter = lambda sample: sample
     rig.tick(100)
     assert rig.texts()[-1] == "EKF healthy" and rig.ap.armed
+
+
+def test_on_the_estimate_the_gcs_link_streams_the_sensors_and_reports_the_estimate_not_the_truth(make_rig):
+    rig = make_rig(StateSource.ESTIMATE)
+    rig.client.send(rig.client.mav.heartbeat_encode(6, 8, 0, 0, 0))  # the link answers peers it has heard
+    rig.tick(400)  # 4 s: every group's period passes a few times
+    imu = rig.client.of_type("RAW_IMU")[-1]
+    assert imu.zacc == pytest.approx(-1000, abs=20)  # level at rest: 1 g up
+    field = VEHICLE.vehicle.sensors.site.field_intensity_ut
+    assert math.hypot(imu.xmag, imu.ymag, imu.zmag) == pytest.approx(10.0 * field, rel=0.05)  # mGauss
+    pressure = rig.client.of_type("SCALED_PRESSURE2")[-1]
+    v = VEHICLE.vehicle
+    port_depth_m = DEPTH_M + v.sensors.pressure.position_m[2]  # level: the port's z offset adds to the depth
+    expected_hpa = (v.sensors.site.atmospheric_pressure_pa + v.water_density_kgm3 * v.gravity_ms2 * port_depth_m) / 100
+    assert pressure.press_abs == pytest.approx(expected_hpa, abs=0.5)  # 0.5 hPa: noise 0.2 hPa, drift
+    gps = rig.client.of_type("GPS_RAW_INT")[-1]
+    assert gps.fix_type == mavlink.GPS_FIX_TYPE_NO_FIX and gps.lat == 0  # a receiver, under water
+    altitude = rig.client.of_type("DISTANCE_SENSOR")[-1]
+    dvl_depth_m = DEPTH_M + v.sensors.dvl.position_m[2]
+    assert altitude.current_distance == pytest.approx((10.0 - dvl_depth_m) * 100, abs=5)  # floor 10 m; cm, noise
+    position = rig.client.of_type("LOCAL_POSITION_NED")[-1]
+    assert math.hypot(position.x, position.y) < 0.1  # the estimate at home, not ODOMETRY's 3.2 m away
+    attitude = rig.client.of_type("ATTITUDE")[-1]
+    assert abs(attitude.roll) < 0.02 and abs(attitude.pitch) < 0.02
