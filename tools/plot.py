@@ -23,6 +23,10 @@ Three kinds of log, told apart by their first line:
 - scenario log (:mod:`tools.scenarios`, written by ``uuv-gcs run --csv``):
   position vs the setpoint, attitude error angle, quaternion vs the setpoint.
   Metrics: RMS/max position error, RMS/max attitude error angle.
+- navigation log (:mod:`uuv_autopilot.nav_log`, ``uuv-autopilot --nav-log``, ``nav.csv``):
+  estimate minus truth per axis with the filter's 3-sigma bounds, attitude and
+  heading error (:mod:`tools.plot_nav`). Metrics: RMS and 99th percentile of
+  the position, velocity, attitude and heading errors.
 
 ``--cycle S`` adds the metrics per S-second cycle (complete cycles only;
 the paper's study uses 20 s). Figures go to ``--out DIR`` (default: the
@@ -49,14 +53,18 @@ from sitl.truth_log import TruthLog, read_truth_log
 from tools.cycle_metrics import CycleMetrics, peak, per_cycle, rms
 from tools.mission_files import read_mission
 from tools.mission_path import PlannedPath, origin_from_command, planned_path
+from tools.plot_nav import nav_figures, nav_metrics, nav_report
 from tools.plot_series import break_gaps, theta_figure, theta_reference
 from tools.scenarios import ScenarioLog, is_scenario_log, read_scenario_log
 from uuv_autopilot.controller_log import MAGIC as CONTROLLER_MAGIC
 from uuv_autopilot.controller_log import ControllerLog, is_controller_log, read_log
+from uuv_autopilot.nav_log import MAGIC as NAV_MAGIC
+from uuv_autopilot.nav_log import read_nav_log
 
 KIND_CONTROLLER = "controller"
 KIND_TRUTH = "truth"
 KIND_SCENARIO = "scenario"
+KIND_NAV = "navigation"
 CMD_SATURATED = 0.999
 SAME_PLACE_M = 0.3  # mission items reached closer than this share one label in the plan view
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
@@ -86,7 +94,8 @@ class Metrics:
 
 
 def log_kind(path: str | os.PathLike) -> str:
-    """KIND_CONTROLLER, KIND_TRUTH or KIND_SCENARIO; ConfigError saying what each kind starts with otherwise."""
+    """KIND_CONTROLLER, KIND_TRUTH, KIND_SCENARIO or KIND_NAV; ConfigError saying what each kind starts with
+    otherwise."""
     path = os.fspath(path)
     try:
         with open(path, encoding="utf-8", errors="replace") as f:
@@ -99,10 +108,12 @@ def log_kind(path: str | os.PathLike) -> str:
         return KIND_SCENARIO
     if first.startswith("#") and first[1:].strip() == f"format: {TRUTH_FORMAT}":
         return KIND_TRUTH
+    if first == NAV_MAGIC:
+        return KIND_NAV
     raise ConfigError(
         f"{path}: unknown kind of log (first line {first[:60]!r}). uuv-plot reads a controller log "
-        f"(first line {CONTROLLER_MAGIC!r}), a plant truth log ('# format: {TRUTH_FORMAT}') or a scenario log "
-        f"from uuv-gcs run --csv ('# uuv-gcs scenario log v1')")
+        f"(first line {CONTROLLER_MAGIC!r}), a plant truth log ('# format: {TRUTH_FORMAT}'), a scenario log "
+        f"from uuv-gcs run --csv ('# uuv-gcs scenario log v1') or a navigation log ({NAV_MAGIC!r})")
 
 
 # -- analysis ------------------------------------------------------------------------------------------------
@@ -223,9 +234,12 @@ def _read_truth(path: str) -> TruthLog:
 
 
 def analyse(path: str | os.PathLike, cycle_s: float | None = None, mission_file: str | None = None) -> Metrics:
-    """The metrics of any log (ConfigError for an unknown or broken file); mission_file: a truth log's mission."""
+    """The metrics of a controller, truth or scenario log (ConfigError for an unknown or broken file, and for a
+    navigation log: :func:`tools.plot_nav.nav_metrics`); mission_file: a truth log's mission."""
     path = os.fspath(path)
     kind = log_kind(path)
+    if kind == KIND_NAV:
+        raise ConfigError(f"{path} is a navigation log: its metrics are tools.plot_nav.nav_metrics'")
     if kind == KIND_CONTROLLER:
         return _controller_metrics(read_log(path), cycle_s)
     if kind == KIND_SCENARIO:
@@ -428,6 +442,8 @@ def figures(path: str | os.PathLike, out_dir: str | None = None, mission_file: s
         return tuple(_controller_figures(plt, read_log(path), out_dir, stem))
     if kind == KIND_SCENARIO:
         return tuple(_scenario_figures(plt, read_scenario_log(path), out_dir, stem))
+    if kind == KIND_NAV:
+        return tuple(nav_figures(plt, read_nav_log(path), out_dir, stem, _save))
     log = _read_truth(path)
     return tuple(_truth_figures(plt, log, out_dir, stem, mission_overlay(log, path, mission_file)))
 
@@ -473,7 +489,7 @@ def report(m: Metrics) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="uuv-plot", description=__doc__.split("\n\n")[0])
-    p.add_argument("log", help="a controller log, a plant truth log or a scenario CSV")
+    p.add_argument("log", help="a controller log, a plant truth log, a scenario CSV or a navigation log")
     p.add_argument("--out", default=None, help="folder for the PNG figures (default: the log's folder)")
     p.add_argument("--cycle", type=float, default=None, metavar="S",
                    help="also print metrics per S-second cycle (the paper: 20); a scenario log's own cycle by default")
@@ -491,8 +507,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: --cycle must be a number of seconds > 0, got {args.cycle}", file=sys.stderr)
         return EXIT_USAGE
     try:
+        kind = log_kind(args.log)
+        if kind == KIND_NAV:
+            return _main_nav(args)
         cycle = args.cycle
-        if cycle is None and log_kind(args.log) == KIND_SCENARIO:
+        if cycle is None and kind == KIND_SCENARIO:
             own = float(read_scenario_log(args.log).meta("cycle_s", "0") or 0.0)
             cycle = own if own > 0.0 else None
         metrics = analyse(args.log, cycle, args.mission)
@@ -506,6 +525,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.json:
         with open(args.json, "w", encoding="utf-8") as f:
             json.dump(asdict(metrics), f, indent=2)
+    return EXIT_OK
+
+
+def _main_nav(args: argparse.Namespace) -> int:
+    try:
+        nav = nav_metrics(read_nav_log(args.log))
+        written = () if args.no_figures else figures(args.log, args.out)
+    except (ConfigError, OSError) as ex:
+        print(f"error: {ex}", file=sys.stderr)
+        return EXIT_FAILED
+    print(nav_report(nav))
+    for path in written:
+        print(f"  figure: {path}")
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as f:
+            json.dump(asdict(nav), f, indent=2)
     return EXIT_OK
 
 
