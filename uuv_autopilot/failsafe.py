@@ -36,8 +36,9 @@ that stops, is no failsafe; only a target whose motion would run on is.
 
 The EKF check is ArduSub's (its wiki's "any two of the variances for compass,
 position or velocity higher than FS_EKF_THRESH for 1 second"; under water the
-position ratio is GPS's and stays low, so it is compass and velocity, as
-ArduSub's ekf_check has it). An estimate the filter itself calls unusable is no
+position ratio is GPS's and stays low, so in practice it is compass and
+velocity together; parameter names, values and defaults as ArduSub's parameter
+list). An estimate the filter itself calls unusable is no
 pose at all: the loop then gets no fresh state and SIM_STATE acts, as for a
 silent plant; an aid that stops (a DVL without lock) only degrades the filter,
 which dead-reckons, and is no failsafe by itself.
