@@ -11,6 +11,7 @@ first armed one to the session's stop, and every STATUSTEXT. Wall-clock limits a
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 import time
@@ -129,7 +130,9 @@ def test_the_readme_walkthrough_works_one_command_at_a_time_armed_across_pauses_
             goto = next(r.stdout for w, r in outputs if w[0] == "goto")
             assert "reached: the vehicle is at NED" in goto and "from the target NED    2.00    0.00    3.00 m" in goto
             attitude = next(r.stdout for w, r in outputs if w[0] == "attitude")
-            assert "then held 20.0 s" in attitude or "then held 20.1 s" in attitude, attitude
+            # the hold is --hold 20 of vehicle time, ended by the first telemetry after it (20 Hz on a loaded host)
+            held = re.search(r"then held (\d+\.\d) s", attitude)
+            assert held is not None and 20.0 <= float(held.group(1)) <= 20.5, attitude
             # the session stopped: the GCS failsafe is back, naming the id it waits for
             deadline = time.monotonic() + FS_GCS_TIMEOUT_S + 30.0
             while "Disarmed by failsafe: MYGCS 255 heartbeat lost" not in watch.texts:

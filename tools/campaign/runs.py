@@ -75,8 +75,11 @@ class RunRecord:
 
 def run_one(spec: CampaignSpec, index: int, log_dir: str | Path | None = None) -> RunRecord:
     """Run index of spec (module docstring); its logs in log_dir when given, else removed."""
-    for name in ("uuv-autopilot", "uuv_autopilot", "sitl", "protocols"):  # failsafes are in the record
-        logging.getLogger(name).setLevel(logging.ERROR)
+    # failsafes are in the record; the levels are put back, for a caller in the same process (tests, --serial)
+    loggers = [logging.getLogger(name) for name in ("uuv-autopilot", "uuv_autopilot", "sitl", "protocols")]
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.ERROR)
     wall0 = time.perf_counter()
     folder = Path(log_dir) if log_dir is not None else Path(tempfile.mkdtemp(prefix=f"uuv-campaign-{index}-"))
     d: RunDraws | None = None
@@ -98,6 +101,8 @@ def run_one(spec: CampaignSpec, index: int, log_dir: str | Path | None = None) -
         return RunRecord(index, spec.seed, "error", False, time.perf_counter() - wall0, sim_s,
                          d.values if d is not None else (), error=traceback.format_exc(limit=8))
     finally:
+        for lg, level in zip(loggers, levels):
+            lg.setLevel(level)
         if log_dir is None:
             shutil.rmtree(folder, ignore_errors=True)
 
