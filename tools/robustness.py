@@ -202,6 +202,19 @@ def fly_moves(flight, moves: Sequence[Move] = MOVES, timing: Timing = Timing(), 
     return starts
 
 
+def move_errors(truth, starts: Sequence[float], moves: Sequence[Move] = MOVES, timing: Timing = Timing()
+                ) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Per move (started at starts, simulation time): the time since its start (s) and the position (m) and
+    attitude (deg) errors of the truth against its target pose, over its move_s."""
+    out = []
+    for (position, q), t0 in zip(_target_poses((1.0, 0.0, 0.0, 0.0), moves), starts):
+        sel = (truth.time_s >= t0) & (truth.time_s <= t0 + timing.move_s)
+        e_pos = np.linalg.norm(truth.position_ned_m[sel] - np.array(position), axis=1)
+        e_ang = np.array([math.degrees(error_angle(error_quaternion(q, tuple(row)))) for row in truth.q[sel]])
+        out.append((truth.time_s[sel] - t0, e_pos, e_ang))
+    return out
+
+
 def evaluate(case: str, vehicle: str, truth, controller, starts: Sequence[float], moves: Sequence[Move] = MOVES,
              timing: Timing = Timing()) -> list[MoveResult]:
     """The results of the moves started at starts (simulation time), from the truth and controller logs."""
@@ -212,11 +225,7 @@ def evaluate(case: str, vehicle: str, truth, controller, starts: Sequence[float]
     slack = 1e-9 * np.maximum(1.0, np.abs(upper - lower))
     move_s, hold_s = timing.move_s, timing.hold_s
     out: list[MoveResult] = []
-    for (position, q), t0, move in zip(_target_poses((1.0, 0.0, 0.0, 0.0), moves), starts, moves):
-        sel = (truth.time_s >= t0) & (truth.time_s <= t0 + move_s)
-        t = truth.time_s[sel] - t0
-        e_pos = np.linalg.norm(truth.position_ned_m[sel] - np.array(position), axis=1)
-        e_ang = np.array([math.degrees(error_angle(error_quaternion(q, tuple(row)))) for row in truth.q[sel]])
+    for t0, move, (t, e_pos, e_ang) in zip(starts, moves, move_errors(truth, starts, moves, timing)):
         outside = np.nonzero((e_pos > POSITION_TOL_M) | (e_ang > ANGLE_TOL_DEG))[0]
         if not len(outside):
             reached = 0.0

@@ -1,10 +1,13 @@
-"""A campaign's results: the records as they come (JSON lines), the table (CSV), the printed summary.
+"""A campaign's results: the records as they come (JSON lines), the tables (Parquet, CSV), the printed summary.
 
 ``results.jsonl`` gets one line per finished run, written and flushed as it
 arrives, so a stopped campaign keeps every run it finished and ``--resume``
-knows which are left. ``results.csv`` is the table, one row per run in index
-order: its index, seed, status, pass, wall and simulation time, its drawn
-dispersions, its metrics (tools.campaign.runs), the failsafes and the error.
+knows which are left. ``results.parquet`` (and ``results.csv`` on request) is
+the table, one row per run in index order: its index, seed, status, pass,
+wall and simulation time, its drawn dispersions, its metrics
+(tools.campaign.runs), the failsafes and the error. ``series.parquet`` holds
+every run's error over time (index, time_s at the bin's start,
+position_error_m, angle_error_deg), for the percentile bands of uuv-plot.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from protocols.errors import ConfigError
 from tools.campaign.runs import RunRecord
 
 PERCENTILES = (5, 50, 95)
@@ -33,19 +37,25 @@ class ResultsFile:
         if not self.path.exists():
             return []
         records = []
-        for line in self.path.read_text(encoding="utf-8").splitlines():
+        lines = self.path.read_text(encoding="utf-8").splitlines()
+        for number, line in enumerate(lines, start=1):
             if line.strip():
-                d = json.loads(line)
+                try:
+                    d = json.loads(line)
+                except json.JSONDecodeError:
+                    if number == len(lines):  # a process killed while it wrote: that run is flown again
+                        break
+                    raise ConfigError(f"{self.path}:{number}: not a run record (JSON): {line[:60]!r}") from None
                 d["draws"] = tuple(tuple(x) for x in d["draws"])
                 d["metrics"] = tuple(tuple(x) for x in d["metrics"])
-                d["phases"] = tuple(d["phases"])
+                for key in ("phases", "series_position_m", "series_angle_deg"):
+                    d[key] = tuple(d.get(key, ()))
                 records.append(RunRecord(**d))
         return records
 
     def append(self, record: RunRecord) -> None:
         with self.path.open("a", encoding="utf-8") as f:
-            f.write(json.dumps(asdict(record)) + "\n")
-            f.flush()
+            f.write(json.dumps(asdict(record)) + "\n")  # one write: a Ctrl-C lands before or after it
 
 
 def latest(records: Sequence[RunRecord]) -> list[RunRecord]:
@@ -54,11 +64,58 @@ def latest(records: Sequence[RunRecord]) -> list[RunRecord]:
     return [by_index[k] for k in sorted(by_index)]
 
 
-def write_csv(path: Path, records: Sequence[RunRecord]) -> None:
-    rows = [r.row() for r in records]
+def _columns(rows: Sequence[dict[str, object]]) -> list[str]:
     names: list[str] = []
     for row in rows:
         names += [k for k in row if k not in names]
+    return names
+
+
+TEXT_COLUMNS = ("status", "failsafes", "error")
+INT_COLUMNS = ("index", "seed")
+
+
+def write_parquet(path: Path, records: Sequence[RunRecord]) -> None:
+    """The table as Parquet: index and seed int64, passed bool, text columns string, every other column
+    float64 (a run without that draw or metric, one that raised, has null there)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    rows = [r.row() for r in records]
+    columns = {}
+    for name in _columns(rows):
+        values = [row.get(name) for row in rows]
+        if name in INT_COLUMNS:
+            columns[name] = pa.array(values, pa.int64())
+        elif name == "passed":
+            columns[name] = pa.array([None if v is None else bool(v) for v in values], pa.bool_())
+        elif name in TEXT_COLUMNS:
+            columns[name] = pa.array(values, pa.string())
+        else:
+            columns[name] = pa.array(values, pa.float64())
+    pq.write_table(pa.table(columns), path)
+
+
+def write_series(path: Path, records: Sequence[RunRecord]) -> None:
+    """Every flown run's error over time, one row per run and bin (long format)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    index, time_s, pos, ang = [], [], [], []
+    for r in records:
+        n = len(r.series_position_m)
+        index += [r.index] * n
+        time_s += [i * r.series_bin_s for i in range(n)]
+        pos += r.series_position_m
+        ang += r.series_angle_deg
+    pq.write_table(pa.table({"index": pa.array(index, pa.int64()), "time_s": pa.array(time_s, pa.float64()),
+                             "position_error_m": pa.array(pos, pa.float64()),
+                             "angle_error_deg": pa.array(ang, pa.float64())}), path)
+
+
+def write_csv(path: Path, records: Sequence[RunRecord]) -> None:
+    rows = [r.row() for r in records]
+    names = _columns(rows)
     with path.open("w", newline="", encoding="utf-8") as f:
         w = csv.DictWriter(f, fieldnames=names)
         w.writeheader()
@@ -104,11 +161,13 @@ def summary(spec_path: str, records: Sequence[RunRecord], total: int, worst: int
             lines.append(f"    run {r.index} ({r.status}): {why}  ->  uuv-campaign {spec_path} --replay {r.index}")
         if len(failed) > 50:
             lines.append(f"    ... and {len(failed) - 50} more (results.csv)")
-    key = "p1.rms_position_m"
     ranked = sorted((r for r in flown if math.isfinite(_worst_rms(r))), key=_worst_rms, reverse=True)[:worst]
-    if ranked and any(k == key for k, _ in ranked[0].metrics):
-        lines.append("  worst runs by RMS position error of a phase: " + ", ".join(
-            f"run {r.index} ({_worst_rms(r):.3g} m)" for r in ranked))
+    if ranked:
+        lines.append(f"  the {len(ranked)} worst runs by RMS position error (of their worst phase), each replayed "
+                     "alone with its logs by the command shown:")
+        for r in ranked:
+            lines.append(f"    run {r.index}: {_worst_rms(r):.4g} m{'' if r.passed else ' (failed)'}  ->  "
+                         f"uuv-campaign {spec_path} --replay {r.index}")
     return "\n".join(lines)
 
 
@@ -119,7 +178,10 @@ def _value(r: RunRecord, name: str) -> float:
 
 
 def _worst_rms(r: RunRecord) -> float:
-    values = [v for k, v in r.metrics if k.startswith("p") and k.endswith(".rms_position_m")]
+    m = dict(r.metrics)
+    values = [v for k, v in m.items() if k.startswith("p") and k.endswith(".rms_position_m")]
+    if not values and "rms_position_m" in m:  # a streamed scenario without complete cycles: the whole run
+        values = [m["rms_position_m"]]
     return max(values) if values else math.nan
 
 

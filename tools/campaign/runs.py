@@ -17,6 +17,11 @@ of the run, the same files uuv-plot reads):
 - ``theta_ratio_min`` / ``theta_ratio_max``: the range of the inertia estimates
   over their start values (how far the adaptation went);
 - ``failsafes``: the autopilot's failsafes that triggered (names, ``|``-joined);
+- the error over time, for percentile bands across runs (uuv-plot on a
+  campaign): the largest position (m) and attitude (deg) error of each of
+  SERIES_BINS equal bins (fewer when its samples are sparser) of the scenario's span (robustness: the moves
+  end to end, each against its own target; streamed: the scenario's
+  duration, the ground station's errors), NaN where a run has no sample;
 - ``passed``: robustness: every move passed (tools.robustness: reached within
   tolerance by reach_s and held, no saturation while holding, theta^ inside
   its bounds); a streamed scenario: it completed (armed in GUIDED to the
@@ -45,6 +50,7 @@ from tools.cycle_metrics import per_cycle
 from uuv_autopilot.controller_log import read_log
 
 TAIL_S = 0.3  # simulation time run on after a streamed scenario's last target, as uuv-sim does
+SERIES_BINS = 100  # a run's error-over-time series: small enough for every record, fine enough for bands
 
 
 @dataclass(frozen=True)
@@ -62,6 +68,9 @@ class RunRecord:
     failsafes: str = ""
     error: str = ""
     phases: tuple[str, ...] = field(default=())  # the phase names, in order (p1 = phases[0], ...)
+    series_bin_s: float = 0.0  # the error series' bin width (bin i spans i * series_bin_s ..)
+    series_position_m: tuple[float, ...] = ()
+    series_angle_deg: tuple[float, ...] = ()
 
     def row(self) -> dict[str, object]:
         out: dict[str, object] = {"index": self.index, "seed": self.seed, "status": self.status,
@@ -86,20 +95,39 @@ def run_one(spec: CampaignSpec, index: int, log_dir: str | Path | None = None) -
         with InProcessFlight(stack_setup(spec, d), folder) as flight:
             try:
                 if spec.scenario == "robustness":
-                    metrics, passed, phases = _robustness(spec, flight)
+                    metrics, passed, phases, series = _robustness(spec, flight)
                 else:
-                    metrics, passed, phases = _streamed(spec, flight, folder)
+                    metrics, passed, phases, series = _streamed(spec, flight, folder)
             finally:
                 sim_s = flight.sim_time()
             failsafes = "|".join(flight.failsafes())
         return RunRecord(index, spec.seed, "ok", passed, time.perf_counter() - wall0, sim_s, d.values,
-                         tuple(metrics), failsafes, phases=phases)
+                         tuple(metrics), failsafes, phases=phases, series_bin_s=series[0],
+                         series_position_m=series[1], series_angle_deg=series[2])
     except Exception:
         return RunRecord(index, spec.seed, "error", False, time.perf_counter() - wall0, sim_s,
                          d.values if d is not None else (), error=traceback.format_exc(limit=8))
     finally:
         if log_dir is None:
             shutil.rmtree(folder, ignore_errors=True)
+
+
+Series = tuple[float, tuple[float, ...], tuple[float, ...]]
+
+
+def error_series(t: np.ndarray, e_pos: np.ndarray, e_ang: np.ndarray, span_s: float, sample_s: float) -> Series:
+    """(bin width, largest position error per bin, largest attitude error per bin) over 0..span_s: SERIES_BINS
+    bins, fewer when the samples (sample_s apart) are too sparse for that many."""
+    bin_s = max(span_s / SERIES_BINS, sample_s)
+    n = max(1, math.ceil(span_s / bin_s - 1e-9))
+    inside = (t >= 0.0) & (t <= span_s + 1e-9)
+    k = np.minimum((t[inside] / bin_s).astype(int), n - 1)
+    out = []
+    for e in (e_pos, e_ang):
+        peak = np.full(n, math.nan)
+        np.fmax.at(peak, k, e[inside])
+        out.append(tuple(float(x) for x in peak))
+    return bin_s, out[0], out[1]
 
 
 def _common(flight, controller, t0: float, names: tuple[str, ...]) -> list[tuple[str, float]]:
@@ -113,7 +141,7 @@ def _common(flight, controller, t0: float, names: tuple[str, ...]) -> list[tuple
             ("theta_ratio_min", float(np.nanmin(ratio))), ("theta_ratio_max", float(np.nanmax(ratio)))]
 
 
-def _robustness(spec: CampaignSpec, flight) -> tuple[list[tuple[str, float]], bool, tuple[str, ...]]:
+def _robustness(spec: CampaignSpec, flight) -> tuple[list[tuple[str, float]], bool, tuple[str, ...], Series]:
     moves, timing = spec.settings.moves, spec.settings.timing
     starts = robustness.fly_moves(flight, moves, timing)
     flight.stack.flush()
@@ -129,10 +157,15 @@ def _robustness(spec: CampaignSpec, flight) -> tuple[list[tuple[str, float]], bo
                     (f"p{i}.passed", float(r.passed))]
     names, _, _ = robustness.theta_bounds(spec.vehicle)
     metrics += _common(flight, controller, starts[0], names)
-    return metrics, all(r.passed for r in results), tuple(m.name for m in moves)
+    parts = robustness.move_errors(truth, starts, moves, timing)
+    series = error_series(*(np.concatenate([p[j] + (i * timing.move_s if j == 0 else 0.0)
+                                            for i, p in enumerate(parts)]) for j in range(3)),
+                          len(moves) * timing.move_s, 1.0 / spec.rate_hz)
+    return metrics, all(r.passed for r in results), tuple(m.name for m in moves), series
 
 
-def _streamed(spec: CampaignSpec, flight, folder: Path) -> tuple[list[tuple[str, float]], bool, tuple[str, ...]]:
+def _streamed(spec: CampaignSpec, flight, folder: Path
+              ) -> tuple[list[tuple[str, float]], bool, tuple[str, ...], Series]:
     scenario = spec.build_scenario()
     csv_path = folder / f"scenario-{scenario.name}.csv"
     result = scenarios.run(flight.gcs, scenario, depth_m=spec.settings.depth_m, csv_path=str(csv_path))
@@ -164,4 +197,4 @@ def _streamed(spec: CampaignSpec, flight, folder: Path) -> tuple[list[tuple[str,
     limit_a = spec.settings.max_rms_attitude_deg or scenario.attitude_tolerance_deg
     passed = (result.completed and result.rms_position_error_m <= limit_p
               and result.rms_attitude_error_deg <= limit_a)
-    return metrics, passed, phases
+    return metrics, passed, phases, error_series(t, e_pos, e_ang, scenario.duration_s, 1.0 / scenario.rate_hz)
