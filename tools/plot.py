@@ -360,7 +360,8 @@ def report(m: Metrics) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="uuv-plot", description=__doc__.split("\n\n")[0])
-    p.add_argument("log", help="a controller log, a plant truth log or a scenario CSV")
+    p.add_argument("log", help="a controller log, a plant truth log, a scenario CSV, or a campaign's folder "
+                               "(uuv-campaign --out: its figures, tools/campaign/plot.py)")
     p.add_argument("--out", default=None, help="folder for the PNG figures (default: the log's folder)")
     p.add_argument("--cycle", type=float, default=None, metavar="S",
                    help="also print metrics per S-second cycle (the paper: 20); a scenario log's own cycle by default")
@@ -371,6 +372,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if os.path.isdir(args.log):  # a campaign's results folder (uuv-campaign --out): tools.campaign.plot
+        from tools.campaign.plot import main as campaign_main
+
+        return campaign_main(args.log, args.out, args.no_figures, args.json)
     if args.cycle is not None and (not math.isfinite(args.cycle) or args.cycle <= 0.0):
         print(f"error: --cycle must be a number of seconds > 0, got {args.cycle}", file=sys.stderr)
         return EXIT_USAGE

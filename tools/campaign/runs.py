@@ -121,7 +121,7 @@ def error_series(t: np.ndarray, e_pos: np.ndarray, e_ang: np.ndarray, span_s: fl
     bin_s = max(span_s / SERIES_BINS, sample_s)
     n = max(1, math.ceil(span_s / bin_s - 1e-9))
     inside = (t >= 0.0) & (t <= span_s + 1e-9)
-    k = np.minimum((t[inside] / bin_s).astype(int), n - 1)
+    k = np.minimum(np.floor(t[inside] / bin_s + 1e-9).astype(int), n - 1)  # a sample at a bin's start is in it
     out = []
     for e in (e_pos, e_ang):
         peak = np.full(n, math.nan)

@@ -1,4 +1,5 @@
-"""A short campaign for the tests: one robustness move of 6 s under dispersions of every kind."""
+"""Short campaigns for the tests: one robustness move of 6 s under dispersions of every kind, and the paper
+scenario cut to a few seconds (about 1 s of CPU a run, 10 s of simulation with the move to its start pose)."""
 
 from __future__ import annotations
 
@@ -35,6 +36,38 @@ drop = 0.02
 """
 
 
+PAPER = """
+[campaign]
+scenario = "paper"
+runs = {runs}
+seed = 1996
+
+[scenario]
+duration_s = {duration_s}
+
+[dispersions.model_error]
+inertia = {{ distribution = "uniform", loc = -0.3, scale = 0.6 }}
+thrust = {{ distribution = "truncnorm", a = -3.0, b = 3.0, loc = 0.0, scale = 0.05 }}
+[dispersions.current]
+speed_ms = {{ distribution = "uniform", loc = 0.0, scale = 0.2 }}
+direction_deg = {{ distribution = "uniform", loc = 0.0, scale = 360.0 }}
+[dispersions.sensor_noise]
+position_m = 0.002
+[dispersions.can]
+drop = 0.01
+"""
+
+
+@pytest.fixture
+def paper_spec(tmp_path):
+    def make(runs: int = 4, duration_s: float = 2.0, extra: str = ""):
+        path = tmp_path / "paper.toml"
+        path.write_text(PAPER.format(runs=runs, duration_s=duration_s) + extra)
+        return path
+
+    return make
+
+
 @pytest.fixture
 def short_spec(tmp_path):
     def make(runs: int = 4):
@@ -47,5 +80,8 @@ def short_spec(tmp_path):
 
 def same_run(a, b) -> bool:
     """The same run, whoever ran it: everything but the wall time (repr: every bit of a float, NaN equal to NaN)."""
-    return repr((a.index, a.seed, a.status, a.passed, a.sim_s, a.draws, a.metrics, a.failsafes, a.error)) == repr(
-        (b.index, b.seed, b.status, b.passed, b.sim_s, b.draws, b.metrics, b.failsafes, b.error))
+    def key(r):
+        return (r.index, r.seed, r.status, r.passed, r.sim_s, r.draws, r.metrics, r.failsafes, r.error, r.phases,
+                r.series_bin_s, r.series_position_m, r.series_angle_deg)
+
+    return repr(key(a)) == repr(key(b))

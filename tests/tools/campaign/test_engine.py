@@ -1,4 +1,5 @@
-"""Campaigns on Dask: the same records as a serial run, and a worker killed mid-campaign loses no run.
+"""Campaigns on Dask: the same records as a serial run and as the process pool, and a worker killed
+mid-campaign loses no run.
 
 The LocalClusters here have two worker processes (one thread each) and are
 closed by the test whatever happens; timeouts are generous wall limits for a
@@ -11,6 +12,7 @@ import os
 import signal
 import time
 
+import pyarrow.parquet as pq
 import pytest
 from conftest import same_run
 
@@ -47,6 +49,31 @@ def test_a_campaign_on_two_dask_workers_gives_the_records_of_a_serial_run(short_
         assert same_run(r, by_index[r.index]), r.index
 
 
+def test_the_same_50_runs_on_the_process_pool_and_on_a_two_worker_local_cluster_give_identical_tables(
+        paper_spec, tmp_path, capsys):
+    # the paper scenario cut to 2 s (10 s of simulation with the move to its start pose, ~1 s of CPU a run):
+    # the shortest run that still flies the whole loop under every kind of dispersion, so 2 x 50 runs fit in
+    # about 2 minutes of CPU
+    path = paper_spec(50, duration_s=2.0)
+    tables = {}
+    for engine_args in (("--workers", "2"), ("--dask", "local", "--workers", "2")):
+        out = tmp_path / engine_args[1]
+        assert main([str(path), "--out", str(out), "--csv", *engine_args]) in (0, 1)
+        tables[engine_args[1]] = (pq.read_table(out / "results.parquet"), pq.read_table(out / "series.parquet"))
+    capsys.readouterr()
+    (pool, pool_series), (dask, dask_series) = tables["2"], tables["local"]
+    assert pool.num_rows == 50 and pool["index"].to_pylist() == list(range(50))
+    assert pool["status"].to_pylist() == ["ok"] * 50, pool["error"].to_pylist()
+    assert pool.schema == dask.schema
+    compared = [n for n in pool.column_names if n != "wall_s"]
+    assert "model_error.inertia[0]" in compared and "rms_position_m" in compared and "theta_ratio_max" in compared
+    for name in compared:  # repr: every bit of each float, NaN equal to NaN
+        assert repr(pool[name].to_pylist()) == repr(dask[name].to_pylist()), name
+    assert len(set(pool["rms_position_m"].to_pylist())) == 50, "the runs differ from one another"
+    assert pool_series.num_rows >= 50 * 10
+    assert repr(pool_series.to_pylist()) == repr(dask_series.to_pylist())
+
+
 def test_a_worker_killed_mid_campaign_loses_no_run(short_spec, client):
     spec = load_spec(short_spec(6))
     got = []
@@ -75,11 +102,13 @@ def test_a_worker_killed_mid_campaign_loses_no_run(short_spec, client):
 def test_the_command_line_writes_the_table_and_resumes_what_is_left(short_spec, tmp_path, capsys):
     path = short_spec(3)
     out = tmp_path / "out"
-    assert main([str(path), "--serial", "--out", str(out)]) in (0, 1)
+    assert main([str(path), "--serial", "--out", str(out), "--csv"]) in (0, 1)
     table = (out / "results.csv").read_text().splitlines()
     assert len(table) == 4 and table[0].startswith("index,seed,status,passed,wall_s,sim_s,model_error.inertia[0]")
     printed = capsys.readouterr().out
     assert "3 of 3 runs finished" in printed and "p50" in printed
+    assert "worst runs" in printed and f"uuv-campaign {path} --replay 0" in printed
+    assert pq.read_table(out / "results.parquet")["index"].to_pylist() == [0, 1, 2]
     assert main([str(path), "--serial", "--out", str(out)]) == 2
     assert "give --resume" in capsys.readouterr().err
     records = ResultsFile(out / "results.jsonl")
@@ -93,5 +122,12 @@ def test_the_command_line_writes_the_table_and_resumes_what_is_left(short_spec, 
     assert (out / "replay-2" / "truth.csv").exists() and (out / "replay-2" / "record.json").exists()
     bad = tmp_path / "bad.toml"
     bad.write_text(path.read_text().replace("runs = 3", "runs = -1"))
-    assert main([str(bad)]) == 2
+    assert main([str(bad), "--out", str(tmp_path / "never")]) == 2
     assert "bad.toml: campaign.runs" in capsys.readouterr().err
+    bad.write_text(path.read_text().replace("uniform", "uniformly", 1))
+    assert main([str(bad), "--out", str(tmp_path / "never")]) == 2
+    assert ("bad.toml: dispersions.model_error.inertia.distribution: 'uniformly' is not a scipy.stats distribution"
+            in capsys.readouterr().err)
+    assert not (tmp_path / "never").exists(), "a bad spec started a campaign"
+    assert main([str(path), "--runs", "4", "--out", str(tmp_path / "never")]) == 2
+    assert "--runs 4: " in capsys.readouterr().err and not (tmp_path / "never").exists()
