@@ -26,6 +26,10 @@ pause of this shared machine does not move it. Sections (``--only NAME``):
 - loop: one whole autopilot loop iteration (tools.autopilot_bench), and the
   work per control tick the autopilot reports itself (LOOP_US) in a running
   stack at 100 Hz and 400 Hz.
+- campaign: uuv-campaign's runs per second (the paper scenario, 20 s) on 1 and
+  2 workers of its process pool and on a 2-worker Dask LocalCluster, the
+  scaling efficiency, and one run in process against the same run through
+  the two-process lockstep stack (tools.campaign.bench).
 """
 
 from __future__ import annotations
@@ -518,6 +522,14 @@ def autopilot_figures() -> list[Figure]:
     return out
 
 
+def campaign_figures() -> list[Figure]:
+    """uuv-campaign's runs per second on 1 and 2 pool workers and a 2-worker LocalCluster, and one run in process
+    against the two-process stack (tools.campaign.bench)."""
+    from tools.campaign.bench import figures
+
+    return figures(quick=QUICK)
+
+
 SECTIONS: dict[str, Callable[[], list[Figure]]] = {
     "gnc": gnc_figures,
     "plant": plant_figures,
@@ -526,6 +538,7 @@ SECTIONS: dict[str, Callable[[], list[Figure]]] = {
     "realtime": realtime_figures,
     "latency": latency_figures,
     "loop": autopilot_figures,
+    "campaign": campaign_figures,
 }
 
 

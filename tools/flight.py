@@ -45,13 +45,13 @@ class Flight:
     def __init__(self, tmp_path: Path, *, vehicle: str = "bluerov2_heavy", clock: str = "lockstep",
                  rate_hz: float = 100.0, plant_args: Sequence[str] = (), autopilot_args: Sequence[str] = (),
                  params: Sequence[tuple[str, float]] = (), record_can: bool = False,
-                 bus: BusChoice | None = None, health_timeout_s: float = 60.0) -> None:
+                 bus: BusChoice | None = None, health_timeout_s: float = 60.0, max_speed: float | None = None) -> None:
         self.gcs_port = free_udp_port()
         self.config = StackConfig(
             log_dir=Path(tmp_path) / "run", vehicle=vehicle, clock=clock, rate_hz=rate_hz,
             bus=bus or BusChoice.parse("udp_multicast"), gcs_links=(f"udpout:127.0.0.1:{self.gcs_port}",),
             plant_args=tuple(plant_args), autopilot_args=tuple(autopilot_args), params=tuple(params),
-            record_can=record_can,
+            record_can=record_can, max_speed=max_speed,
         )
         self.stack = Stack(self.config)
         self.gcs: GcsClient | None = None

@@ -11,7 +11,7 @@ def test_every_section_prints_its_figures_and_writes_them_as_json(tmp_path, caps
     assert main(["--quick", "--json", str(out)]) == 0
     doc = json.loads(out.read_text())
     sections = {f["section"] for f in doc["figures"]}
-    assert {"gnc", "plant", "can", "stack", "realtime", "latency", "loop"} <= sections
+    assert {"gnc", "plant", "can", "stack", "realtime", "latency", "loop", "campaign"} <= sections
     # every figure is a finite, non-negative measurement; a cost in microseconds is never zero
     # (a rate held in real time, or a period error, may be 0 in --quick mode on a loaded machine)
     assert all(math.isfinite(f["value"]) and f["value"] >= 0 for f in doc["figures"])
