@@ -37,7 +37,7 @@ from pathlib import Path
 
 from tools import robustness, scenarios
 from tools.campaign import engine
-from tools.campaign.runs import run_one
+from tools.campaign.runs import RunRecord, run_one
 from tools.campaign.spec import CampaignSpec, load_spec
 
 PAPER_SPEC = Path(__file__).resolve().parents[2] / "campaigns" / "paper.toml"
@@ -57,7 +57,7 @@ def paper_spec(duration_s: float = PAPER_DURATION_S) -> CampaignSpec:
 
 def runs_per_s(spec: CampaignSpec, runs: int, *, workers: int, dask: bool) -> float:
     """One campaign of runs (indices 0..runs-1) on the pool or a LocalCluster: runs / wall seconds."""
-    got = []
+    got: list[RunRecord] = []
     t0 = time.perf_counter()
     if dask:
         engine.run_dask(spec, range(runs), got.append, workers=workers)

@@ -34,7 +34,7 @@ from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
-from multiprocessing.connection import wait
+from multiprocessing.connection import Connection, wait
 
 from tools.campaign.runs import RunRecord, run_one
 from tools.campaign.spec import CampaignSpec
@@ -94,7 +94,7 @@ def _sigint_ignored() -> Iterator[None]:
 @dataclass
 class _Worker:
     process: multiprocessing.process.BaseProcess
-    conn: object
+    conn: Connection
     index: int | None = None
 
 
@@ -162,11 +162,11 @@ def run_pool(spec: CampaignSpec, indices: Iterable[int], on_result: Callable[[Ru
         for _ in range(min(workers or cores(), len(todo))):
             start()
         while pool:
-            by_handle = {}
+            by_handle: dict[object, _Worker] = {}
             for w in pool:
                 by_handle[w.conn] = w
                 by_handle[w.process.sentinel] = w
-            ready = wait(list(by_handle))
+            ready = wait([w.conn for w in pool] + [w.process.sentinel for w in pool])
             seen: set[int] = set()
             for handle in ready:
                 w = by_handle[handle]

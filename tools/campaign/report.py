@@ -101,13 +101,16 @@ def write_series(path: Path, records: Sequence[RunRecord]) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    index, time_s, pos, ang = [], [], [], []
+    index: list[int] = []
+    time_s: list[float] = []
+    pos: list[float] = []
+    ang: list[float] = []
     for r in records:
         n = len(r.series_position_m)
         index += [r.index] * n
         time_s += [i * r.series_bin_s for i in range(n)]
-        pos += r.series_position_m
-        ang += r.series_angle_deg
+        pos += list(r.series_position_m)
+        ang += list(r.series_angle_deg)
     pq.write_table(pa.table({"index": pa.array(index, pa.int64()), "time_s": pa.array(time_s, pa.float64()),
                              "position_error_m": pa.array(pos, pa.float64()),
                              "angle_error_deg": pa.array(ang, pa.float64())}), path)

@@ -158,9 +158,10 @@ def _robustness(spec: CampaignSpec, flight) -> tuple[list[tuple[str, float]], bo
     names, _, _ = robustness.theta_bounds(spec.vehicle)
     metrics += _common(flight, controller, starts[0], names)
     parts = robustness.move_errors(truth, starts, moves, timing)
-    series = error_series(*(np.concatenate([p[j] + (i * timing.move_s if j == 0 else 0.0)
-                                            for i, p in enumerate(parts)]) for j in range(3)),
-                          len(moves) * timing.move_s, 1.0 / spec.rate_hz)
+    t = np.concatenate([t_move + i * timing.move_s for i, (t_move, _, _) in enumerate(parts)])
+    e_pos = np.concatenate([p[1] for p in parts])
+    e_ang = np.concatenate([p[2] for p in parts])
+    series = error_series(t, e_pos, e_ang, len(moves) * timing.move_s, 1.0 / spec.rate_hz)
     return metrics, all(r.passed for r in results), tuple(m.name for m in moves), series
 
 
