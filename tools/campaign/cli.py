@@ -12,8 +12,8 @@
 The spec format is in tools/campaign/spec.py. Results (tools/campaign/report.py) go to
 --out (default runs/campaign-SPEC): results.jsonl as runs finish, then results.parquet
 (one row per run), series.parquet (each run's error over time), results.csv with --csv,
-and the printed summary, at the end or at Ctrl-C, which stops cleanly and keeps what
-finished. Exit status: 0 when every run passed, 1 when some failed, 2 for a bad spec or
+and the printed summary, at the end or at Ctrl-C (or SIGTERM), which stops cleanly and
+keeps what finished. Exit status: 0 when every run passed, 1 when some failed, 2 for a bad spec or
 option, 130 when interrupted.
 """
 
@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -114,6 +115,10 @@ class Progress:
             self.stream.flush()
 
 
+def _stop(signum, frame) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def _duration(seconds: float) -> str:
     if seconds == float("inf"):
         return "unknown"
@@ -157,7 +162,8 @@ def run(args: argparse.Namespace) -> int:
         progress(record)
 
     interrupted = False
-    try:
+    previous_term = signal.signal(signal.SIGTERM, _stop)  # kill PID stops cleanly too (a background job's
+    try:                                                   # SIGINT is ignored by its shell)
         if args.serial:
             engine.run_serial(spec, todo, on_result)
         elif args.dask:
@@ -167,6 +173,7 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         interrupted = True
     finally:
+        signal.signal(signal.SIGTERM, previous_term)
         progress.close()
     records = [r for r in latest(results.read()) if r.index < total]
     write_parquet(out / "results.parquet", records)

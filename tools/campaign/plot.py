@@ -9,11 +9,13 @@ over the flown runs (status ok):
 - ``campaign_distributions.png``: a histogram of each headline metric, failed
   runs stacked on the passed ones: the RMS and max position and attitude
   errors of a run's worst phase (a robustness move, a cycle, else the run),
-  the share of saturated periods, the range of the inertia estimates;
+  robustness moves' time to reach and hold errors, the share of saturated
+  periods, the range of the inertia estimates;
 - ``campaign_scatter_position.png``, ``campaign_scatter_attitude.png``: the
-  worst phase's RMS position (attitude) error against each drawn dispersion
-  that varies, failed runs in red, with Spearman's rank correlation (which
-  dispersions the error follows);
+  worst phase's position (attitude) error against each drawn dispersion that
+  varies, failed runs in red, with Spearman's rank correlation (which
+  dispersions the error follows): the RMS error, or for robustness moves the
+  hold error (a move's RMS error is mostly its transit);
 - ``campaign_bands.png``: percentile bands (5-95, 25-75) and the median of the
   position and attitude error over time across runs, from each run's error
   series (tools.campaign.runs: the largest error of each bin), robustness
@@ -70,6 +72,8 @@ HEADLINES: tuple[tuple[str, Callable[[RunRecord], float]], ...] = (
     ("RMS attitude error, worst phase (deg)", _worst("rms_angle_deg")),
     ("max attitude error, worst phase (deg)", _worst("max_angle_deg")),
     ("time to reach, slowest move (s)", _worst("reached_s")),
+    ("hold position error, worst move (m)", _worst("hold_position_m")),
+    ("hold attitude error, worst move (deg)", _worst("hold_angle_deg")),
     ("share of saturated control periods", _metric("saturated_share")),
     ("inertia estimate / start, min", _metric("theta_ratio_min")),
     ("inertia estimate / start, max", _metric("theta_ratio_max")),
@@ -106,7 +110,7 @@ def _distributions(plt, flown: Sequence[RunRecord], out_dir: str, title: str) ->
             panels.append((label, x, ok))
     if not panels:
         return None
-    fig, axes = _grid(plt, len(panels), 4, (3.6, 2.8))
+    fig, axes = _grid(plt, len(panels), 5, (3.2, 2.6))
     for ax, (label, x, ok) in zip(axes, panels):
         finite = np.isfinite(x)
         bins = np.histogram_bin_edges(x[finite], bins=min(30, max(5, int(np.sqrt(finite.sum())))))
@@ -198,11 +202,15 @@ def figures(folder: str | os.PathLike, out_dir: str | None = None) -> tuple[str,
     os.makedirs(out_dir, exist_ok=True)
     plt = _pyplot()
     title = f"{spec.scenario} campaign (seed {spec.seed})"
+    # robustness: the hold errors (a move's RMS error is mostly its transit, the size of the move)
+    kind = "hold" if spec.scenario == "robustness" else "RMS"
+    position = _worst("hold_position_m" if kind == "hold" else "rms_position_m")
+    attitude = _worst("hold_angle_deg" if kind == "hold" else "rms_angle_deg")
     written = [_distributions(plt, flown, out_dir, title),
-               _scatter(plt, flown, out_dir, title, "RMS position error of the worst phase", "position",
-                        HEADLINES[0][1]),
-               _scatter(plt, flown, out_dir, title, "RMS attitude error of the worst phase", "attitude",
-                        HEADLINES[2][1]),
+               _scatter(plt, flown, out_dir, title, f"{kind} position error of the worst phase", "position",
+                        position),
+               _scatter(plt, flown, out_dir, title, f"{kind} attitude error of the worst phase", "attitude",
+                        attitude),
                _bands(plt, spec, flown, out_dir, title)]
     return tuple(p for p in written if p)
 

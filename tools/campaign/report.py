@@ -166,7 +166,8 @@ def summary(spec_path: str, records: Sequence[RunRecord], total: int, worst: int
             lines.append(f"    ... and {len(failed) - 50} more (results.csv)")
     ranked = sorted((r for r in flown if math.isfinite(_worst_rms(r))), key=_worst_rms, reverse=True)[:worst]
     if ranked:
-        lines.append(f"  the {len(ranked)} worst runs by RMS position error (of their worst phase), each replayed "
+        what = "hold position error" if "p1.hold_position_m" in dict(ranked[0].metrics) else "RMS position error"
+        lines.append(f"  the {len(ranked)} worst runs by {what} (of their worst phase), each replayed "
                      "alone with its logs by the command shown:")
         for r in ranked:
             lines.append(f"    run {r.index}: {_worst_rms(r):.4g} m{'' if r.passed else ' (failed)'}  ->  "
@@ -181,8 +182,11 @@ def _value(r: RunRecord, name: str) -> float:
 
 
 def _worst_rms(r: RunRecord) -> float:
+    """The worst phase's position error: robustness moves, their hold error (the transit's RMS is the move's
+    size); other scenarios, their RMS error."""
     m = dict(r.metrics)
-    values = [v for k, v in m.items() if k.startswith("p") and k.endswith(".rms_position_m")]
+    values = [v for k, v in m.items() if k.startswith("p") and k.endswith(".hold_position_m")]
+    values = values or [v for k, v in m.items() if k.startswith("p") and k.endswith(".rms_position_m")]
     if not values and "rms_position_m" in m:  # a streamed scenario without complete cycles: the whole run
         values = [m["rms_position_m"]]
     return max(values) if values else math.nan
