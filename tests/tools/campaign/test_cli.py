@@ -1,5 +1,5 @@
-"""uuv-campaign as a user runs it: Ctrl-C on a real process stops it cleanly, keeping what finished, and
---resume runs the rest; the progress bar.
+"""uuv-campaign as a user runs it: Ctrl-C (SIGINT) or SIGTERM on a real process stops it cleanly, keeping what
+finished, and --resume runs the rest; the progress bar.
 
 The process test runs ``python -m tools.campaign.cli`` (what the uuv-campaign
 script calls) on a process pool of two workers, in a session of its own that
@@ -52,7 +52,8 @@ def _lines(path: Path) -> list[str]:
 
 
 @pytest.mark.slow
-def test_ctrl_c_stops_a_real_campaign_keeping_what_finished_and_resume_runs_the_rest(paper_spec, tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_ctrl_c_stops_a_real_campaign_keeping_what_finished_and_resume_runs_the_rest(paper_spec, tmp_path, sig):
     path = paper_spec(RUNS, duration_s=4.0)
     out = tmp_path / "out"
     env = {**os.environ, "PYTHONPATH": REPO, "MAVLINK20": "1"}
@@ -66,7 +67,7 @@ def test_ctrl_c_stops_a_real_campaign_keeping_what_finished_and_resume_runs_the_
             time.sleep(0.1)
         workers = _children(proc.pid)
         assert len(workers) >= 2, workers
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(sig)
         printed, err = proc.communicate(timeout=120.0)
     finally:
         if proc.poll() is None:
