@@ -71,7 +71,7 @@ def _columns(rows: Sequence[dict[str, object]]) -> list[str]:
     return names
 
 
-TEXT_COLUMNS = ("status", "failsafes", "error")
+TEXT_COLUMNS = ("status", "failsafes", "failure", "error")
 INT_COLUMNS = ("index", "seed")
 
 
@@ -160,7 +160,7 @@ def summary(spec_path: str, records: Sequence[RunRecord], total: int, worst: int
     if failed:
         lines.append(f"  failed runs ({len(failed)}), each replayed alone with its logs by the command shown:")
         for r in failed[:50]:
-            why = r.error.strip().splitlines()[-1] if r.error.strip() else _failed_phases(r)
+            why = r.error.strip().splitlines()[-1] if r.error.strip() else r.failure
             lines.append(f"    run {r.index} ({r.status}): {why}  ->  uuv-campaign {spec_path} --replay {r.index}")
         if len(failed) > 50:
             lines.append(f"    ... and {len(failed) - 50} more (results.csv)")
@@ -190,9 +190,3 @@ def _worst_rms(r: RunRecord) -> float:
     if not values and "rms_position_m" in m:  # a streamed scenario without complete cycles: the whole run
         values = [m["rms_position_m"]]
     return max(values) if values else math.nan
-
-
-def _failed_phases(r: RunRecord) -> str:
-    m = dict(r.metrics)
-    bad = [r.phases[i] for i in range(len(r.phases)) if m.get(f"p{i + 1}.passed", 1.0) == 0.0]
-    return ("failed: " + ", ".join(bad)) if bad else "outside the scenario's limits"

@@ -67,6 +67,7 @@ class RunRecord:
     metrics: tuple[tuple[str, float], ...] = ()
     failsafes: str = ""
     error: str = ""
+    failure: str = ""  # a flown run that did not pass: why
     phases: tuple[str, ...] = field(default=())  # the phase names, in order (p1 = phases[0], ...)
     series_bin_s: float = 0.0  # the error series' bin width (bin i spans i * series_bin_s ..)
     series_position_m: tuple[float, ...] = ()
@@ -78,6 +79,7 @@ class RunRecord:
         out.update(dict(self.draws))
         out.update(dict(self.metrics))
         out["failsafes"] = self.failsafes
+        out["failure"] = self.failure
         out["error"] = self.error
         return out
 
@@ -95,14 +97,14 @@ def run_one(spec: CampaignSpec, index: int, log_dir: str | Path | None = None) -
         with InProcessFlight(stack_setup(spec, d), folder) as flight:
             try:
                 if spec.scenario == "robustness":
-                    metrics, passed, phases, series = _robustness(spec, flight)
+                    metrics, failure, phases, series = _robustness(spec, flight)
                 else:
-                    metrics, passed, phases, series = _streamed(spec, flight, folder)
+                    metrics, failure, phases, series = _streamed(spec, flight, folder)
             finally:
                 sim_s = flight.sim_time()
             failsafes = "|".join(flight.failsafes())
-        return RunRecord(index, spec.seed, "ok", passed, time.perf_counter() - wall0, sim_s, d.values,
-                         tuple(metrics), failsafes, phases=phases, series_bin_s=series[0],
+        return RunRecord(index, spec.seed, "ok", not failure, time.perf_counter() - wall0, sim_s, d.values,
+                         tuple(metrics), failsafes, failure=failure, phases=phases, series_bin_s=series[0],
                          series_position_m=series[1], series_angle_deg=series[2])
     except Exception:
         return RunRecord(index, spec.seed, "error", False, time.perf_counter() - wall0, sim_s,
@@ -141,7 +143,10 @@ def _common(flight, controller, t0: float, names: tuple[str, ...]) -> list[tuple
             ("theta_ratio_min", float(np.nanmin(ratio))), ("theta_ratio_max", float(np.nanmax(ratio)))]
 
 
-def _robustness(spec: CampaignSpec, flight) -> tuple[list[tuple[str, float]], bool, tuple[str, ...], Series]:
+Outcome = tuple[list[tuple[str, float]], str, tuple[str, ...], Series]  # metrics, failure ("": passed), phases
+
+
+def _robustness(spec: CampaignSpec, flight) -> Outcome:
     moves, timing = spec.settings.moves, spec.settings.timing
     starts = robustness.fly_moves(flight, moves, timing)
     flight.stack.flush()
@@ -162,11 +167,11 @@ def _robustness(spec: CampaignSpec, flight) -> tuple[list[tuple[str, float]], bo
     e_pos = np.concatenate([p[1] for p in parts])
     e_ang = np.concatenate([p[2] for p in parts])
     series = error_series(t, e_pos, e_ang, len(moves) * timing.move_s, 1.0 / spec.rate_hz)
-    return metrics, all(r.passed for r in results), tuple(m.name for m in moves), series
+    failed = [m.name for m, r in zip(moves, results) if not r.passed]
+    return metrics, ("failed: " + ", ".join(failed)) if failed else "", tuple(m.name for m in moves), series
 
 
-def _streamed(spec: CampaignSpec, flight, folder: Path
-              ) -> tuple[list[tuple[str, float]], bool, tuple[str, ...], Series]:
+def _streamed(spec: CampaignSpec, flight, folder: Path) -> Outcome:
     scenario = spec.build_scenario()
     csv_path = folder / f"scenario-{scenario.name}.csv"
     result = scenarios.run(flight.gcs, scenario, depth_m=spec.settings.depth_m, csv_path=str(csv_path))
@@ -196,6 +201,10 @@ def _streamed(spec: CampaignSpec, flight, folder: Path
     metrics += _common(flight, controller, t0, names)
     limit_p = spec.settings.max_rms_position_m or scenario.position_tolerance_m
     limit_a = spec.settings.max_rms_attitude_deg or scenario.attitude_tolerance_deg
-    passed = (result.completed and result.rms_position_error_m <= limit_p
-              and result.rms_attitude_error_deg <= limit_a)
-    return metrics, passed, phases, error_series(t, e_pos, e_ang, scenario.duration_s, 1.0 / scenario.rate_hz)
+    failure = "; ".join(
+        ([] if result.completed else [result.reason or "did not complete"])
+        + ([] if result.rms_position_error_m <= limit_p else
+           [f"RMS position error {result.rms_position_error_m:.3g} m > {limit_p:g} m"])
+        + ([] if result.rms_attitude_error_deg <= limit_a else
+           [f"RMS attitude error {result.rms_attitude_error_deg:.3g} deg > {limit_a:g} deg"]))
+    return metrics, failure, phases, error_series(t, e_pos, e_ang, scenario.duration_s, 1.0 / scenario.rate_hz)

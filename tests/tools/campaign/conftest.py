@@ -81,7 +81,7 @@ def short_spec(tmp_path):
 def same_run(a, b) -> bool:
     """The same run, whoever ran it: everything but the wall time (repr: every bit of a float, NaN equal to NaN)."""
     def key(r):
-        return (r.index, r.seed, r.status, r.passed, r.sim_s, r.draws, r.metrics, r.failsafes, r.error, r.phases,
-                r.series_bin_s, r.series_position_m, r.series_angle_deg)
+        return (r.index, r.seed, r.status, r.passed, r.sim_s, r.draws, r.metrics, r.failsafes, r.failure, r.error,
+                r.phases, r.series_bin_s, r.series_position_m, r.series_angle_deg)
 
     return repr(key(a)) == repr(key(b))

@@ -10,6 +10,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from tools.campaign.cli import main as campaign
+from tools.campaign.report import ResultsFile
 from tools.campaign.runs import error_series
 from tools.plot import main as plot
 
@@ -27,6 +28,9 @@ def test_an_error_series_keeps_the_largest_error_of_each_bin_and_nan_where_a_bin
 def test_uuv_plot_draws_a_campaigns_figures_and_writes_its_statistics(paper_spec, tmp_path, capsys):
     out = tmp_path / "campaign"
     assert campaign([str(paper_spec(5)), "--serial", "--out", str(out)]) in (0, 1)
+    for r in ResultsFile(out / "results.jsonl").read():  # a failed run says what it exceeded
+        assert r.status == "ok" and r.passed == (r.failure == ""), r.error
+        assert r.passed or " deg > 3 deg" in r.failure or " m > 0.2 m" in r.failure, r.failure
     series = pq.read_table(out / "series.parquet")
     assert sorted(set(series["index"].to_pylist())) == [0, 1, 2, 3, 4]
     capsys.readouterr()
