@@ -44,6 +44,15 @@ SET_ATTITUDE_TARGET type_mask (:class:`AttMask`)
     target is refused); THRUST_BODY_SET (bit 5) is refused. When thrust is used
     it is ArduSub's climb command: 0.5 holds depth, 1.0 rises at
     WPNAV_SPEED_UP, 0.0 sinks at WPNAV_SPEED_DN (linear between).
+Refusals
+    A refused GUIDED target (SET_POSITION_TARGET_*, SET_ATTITUDE_TARGET carry no
+    acknowledgement) is announced as a WARNING STATUSTEXT starting with
+    :data:`TARGET_REFUSED`, so a ground station can tell it from other texts.
+    A repeated refusal is announced once, not once per target.
+    MAV_CMD_REQUEST_MESSAGE for STATUSTEXT (:data:`STATE_TEXT_MESSAGE`) is
+    answered with one STATUSTEXT saying why the vehicle is armed or disarmed
+    (which failsafe disarmed it, and when), for a ground station that was not
+    listening when it happened.
 Commands
     COMPONENT_ARM_DISARM param1 1/0; param2 = 21196 (:data:`FORCE_ARM_MAGIC`)
     skips the pre-arm checks or forces a disarm, as ArduPilot.
@@ -80,6 +89,8 @@ MAV_COMP_ID_AUTOPILOT1 = 1
 MAVLINK_VERSION = 3
 
 FORCE_ARM_MAGIC = 21196
+TARGET_REFUSED = "Target refused: "  # the STATUSTEXT prefix of a refused GUIDED target (Refusals)
+STATE_TEXT_MESSAGE = 253  # REQUEST_MESSAGE(STATUSTEXT): why the vehicle is armed or disarmed (Refusals)
 
 Vec3 = tuple[float, float, float]
 
@@ -383,8 +394,9 @@ class ArmingCheck(enum.IntFlag):
     """ARMING_CHECK bits; positions follow ArduPilot where the meaning matches."""
 
     ALL = 1
-    INS = 16  # state estimate: fresh ODOMETRY from the sim link
+    INS = 16  # state estimate: fresh sim-link state; on --state estimate, the EKF aligned and usable
     PARAMETERS = 32
+    RC = 64  # ArduPilot's RC channels: a sub's pilot link is its ground station (SYSID_MYGCS heartbeat)
     SYSTEM = 8192  # every ESC alive
 
 
@@ -469,6 +481,7 @@ class MsgId(enum.IntEnum):
     TIMESYNC = 111
     AUTOPILOT_VERSION = 148
     RADIO = 166
+    EKF_STATUS_REPORT = 193
     HOME_POSITION = 242
     MESSAGE_INTERVAL = 244
     NAMED_VALUE_FLOAT = 251
@@ -523,6 +536,7 @@ MESSAGE_GROUPS: dict[int, StreamGroup] = {
     MsgId.ESC_TELEMETRY_5_TO_8: StreamGroup.EXTRA1,
     MsgId.VFR_HUD: StreamGroup.EXTRA2,
     MsgId.SYSTEM_TIME: StreamGroup.EXTRA3,
+    MsgId.EKF_STATUS_REPORT: StreamGroup.EXTRA3,
 }
 
 # Streamed outside the SRn_ groups: default interval in seconds (0 = on request only).
@@ -574,7 +588,24 @@ class Sensor(enum.IntFlag):
     XY_POSITION_CONTROL = 16384
     MOTOR_OUTPUTS = 32768
     RC_RECEIVER = 65536
+    GEOFENCE = 1048576
     AHRS = 2097152
+
+
+class EkfFlag(enum.IntFlag):
+    """EKF_STATUS_REPORT.flags (ESTIMATOR_STATUS_FLAGS) as ArduPilot's EKF sets them."""
+
+    ATTITUDE = 1
+    VELOCITY_HORIZ = 2
+    VELOCITY_VERT = 4
+    POS_HORIZ_REL = 8
+    POS_HORIZ_ABS = 16
+    POS_VERT_ABS = 32
+    POS_VERT_AGL = 64
+    CONST_POS_MODE = 128
+    PRED_POS_HORIZ_REL = 256
+    PRED_POS_HORIZ_ABS = 512
+    UNINITIALIZED = 1024
 
 
 # ArduSub's MAVLINK_SENSOR_PRESENT_DEFAULT plus the pilot input (MANUAL_CONTROL) as RC receiver.

@@ -2,9 +2,14 @@
 
 One command per run, over :mod:`tools.gcs_client` (its connection module says
 how the link, signing and the vehicle's clock work): arm, disarm, mode, goto,
-attitude, param, watch, run (a scenario of :mod:`tools.scenarios`). This
-module is the command line only: arguments, what each command prints, exit
-codes.
+attitude, param, watch, mission (upload, download, clear, current, start: the
+protocol is :mod:`tools.gcs_client.mission`, the files :mod:`tools.mission_files`),
+run (a scenario of :mod:`tools.scenarios`, or the mission scenario of
+:mod:`tools.mission_run`), and ``session start|stop|status``: a background
+ground station (:mod:`tools.gcs_client.session`) that keeps the vehicle's GCS
+heartbeat alive between commands, which then talk through it (unless
+--no-session). This module is the command line only: arguments, what each
+command prints, exit codes.
 
 Exit codes: 0 success; 1 refused, failed or not reached (the vehicle's
 STATUSTEXT reason is printed); 2 usage; 3 no vehicle (no heartbeat within
@@ -36,6 +41,7 @@ from tools.gcs_client import (
     parse_mode,
     watch,
 )
+from tools.gcs_client import session as sessions
 from uuv_autopilot.gnc.attitude import from_euler, normalize
 
 EXIT_OK, EXIT_REFUSED, EXIT_USAGE, EXIT_NO_VEHICLE = 0, 1, 2, 3
@@ -104,7 +110,12 @@ def _need_guided_armed(gcs: GcsClient, args) -> int | None:
               f"run `uuv-gcs mode GUIDED` first or pass --guided", file=sys.stderr)
         return EXIT_REFUSED
     if not hb.armed:
-        print("error: the vehicle is disarmed and would not move: run `uuv-gcs arm` first", file=sys.stderr)
+        why = gcs.state_text()
+        hint = ""
+        if why and "MYGCS" in why and args.session is None:
+            hint = " (`uuv-gcs session start` keeps the GCS heartbeat alive between commands)"
+        print(f"error: the vehicle is disarmed{f' ({why})' if why else ''} and would not move: "
+              f"run `uuv-gcs arm` first{hint}", file=sys.stderr)
         return EXIT_REFUSED
     return None
 
@@ -140,11 +151,16 @@ def _cmd_goto(gcs: GcsClient, args) -> int:
           f"{f', yaw {args.yaw:g} deg' if yaw is not None else ''}), tolerance {args.tolerance:g} m")
     result = goto(gcs, (args.n, args.e, args.d), yaw_rad=yaw, frame=frame, tolerance_m=args.tolerance,
                   timeout_s=args.timeout, rate_hz=args.rate, progress=progress)
-    _print_texts(result.statustexts)
+    _print_texts([t for t in result.statustexts if t.text != result.failure])
     if result.reached:
-        print(f"reached NED {_fmt_vec(result.target_ned_m)} m after {result.elapsed_s:.1f} s (vehicle time)")
+        print(f"reached: the vehicle is at NED {_fmt_vec(result.position_ned_m)} m, {result.distance_m:.2f} m from the "
+              f"target NED {_fmt_vec(result.target_ned_m)} m, after {result.elapsed_s:.1f} s (vehicle time)")
         return EXIT_OK
-    print(f"not reached within {args.timeout:g} s: {result.distance_m:.2f} m away", file=sys.stderr)
+    if result.failure is not None:
+        print(f"stopped: {result.failure}", file=sys.stderr)
+        return EXIT_REFUSED
+    print(f"not reached within {args.timeout:g} s: the vehicle is at NED {_fmt_vec(result.position_ned_m)} m, "
+          f"{result.distance_m:.2f} m from the target", file=sys.stderr)
     return EXIT_REFUSED
 
 
@@ -172,13 +188,18 @@ def _cmd_attitude(gcs: GcsClient, args) -> int:
           f"{f', hold {args.hold:g} s' if args.hold else ''}")
     result = hold_attitude(gcs, q, body_rates_rads=rates, tolerance_deg=args.tolerance, timeout_s=args.timeout,
                            hold_s=args.hold, rate_hz=args.rate, progress=progress)
-    _print_texts(result.statustexts)
+    _print_texts([t for t in result.statustexts if t.text != result.failure])
+    reached_at = result.reached_after_s
+    held = f", then held {result.elapsed_s - reached_at:.1f} s" if reached_at is not None else ""
     if result.reached:
-        print(f"attitude within {args.tolerance:g} deg (error {result.attitude_error_deg:.2f} deg) "
-              f"after {result.elapsed_s:.1f} s (vehicle time)")
+        print(f"attitude within {args.tolerance:g} deg after {reached_at:.1f} s{held} "
+              f"(error at the end {result.attitude_error_deg:.2f} deg; vehicle time)")
         return EXIT_OK
+    if result.failure is not None:
+        print(f"stopped: {result.failure}", file=sys.stderr)
+        return EXIT_REFUSED
     print(f"attitude not held within {args.tolerance:g} deg: error {result.attitude_error_deg:.1f} deg "
-          f"after {result.elapsed_s:.1f} s", file=sys.stderr)
+          f"after {result.elapsed_s:.1f} s{held}", file=sys.stderr)
     return EXIT_REFUSED
 
 
@@ -238,8 +259,95 @@ def _cmd_watch(gcs: GcsClient, args) -> int:
     return EXIT_OK
 
 
+def _mission_summary(count: int) -> str:
+    return f"{count} items (home + {count - 1})" if count else "no items"
+
+
+def _print_mission(mission) -> None:
+    from tools.gcs_client.mission import item_line
+
+    for item in mission.items:
+        print(f"  {item_line(item)}{'  (home)' if item.seq == 0 else ''}")
+
+
+def _transfer_line(transfer) -> str:
+    again = f", {transfer.repeats} again" if transfer.repeats else ""
+    return f"in {transfer.elapsed_s:.2f} s ({transfer.answered} answered{again})"
+
+
+def _follow_line(event) -> str:
+    from tools.gcs_client import mission as gm
+
+    if isinstance(event, gm.ItemReached):
+        where = f"NED {_fmt_vec(event.position_ned_m)} m" if event.position_ned_m is not None else "no position yet"
+        heading = f", heading {event.heading_deg:.1f} deg" if event.heading_deg is not None else ""
+        t = f"t {event.vehicle_time_s:.1f} s: " if event.vehicle_time_s is not None else ""
+        return f"  MISSION_ITEM_REACHED {event.seq}: {t}{where}{heading}"
+    if isinstance(event, gm.CurrentChanged):
+        return f"  MISSION_CURRENT {event.seq} ({gm.MissionState(event.state).name.lower()})"
+    return f"  STATUSTEXT {event.severity_name}: {event.text}"
+
+
+def _cmd_mission(gcs: GcsClient, args) -> int:
+    from tools import mission_files
+    from tools.gcs_client import mission as gm
+
+    try:
+        if args.action == "upload":
+            mission = args.mission
+            transfer = gm.upload(gcs, mission)
+            print(f"uploaded {_mission_summary(mission.count)} {_transfer_line(transfer)}")
+            _print_texts(transfer.statustexts)
+        elif args.action == "download":
+            mission, transfer = gm.download(gcs)
+            print(f"downloaded {_mission_summary(mission.count)} {_transfer_line(transfer)}")
+            _print_mission(mission)
+            mission_files.write_mission(args.file, mission)
+            kind = "QGroundControl plan" if args.file.endswith(".plan") else mission_files.WPL_HEADER
+            print(f"wrote {args.file} ({kind})")
+        elif args.action == "clear":
+            transfer = gm.clear(gcs)
+            print(f"cleared the mission {_transfer_line(transfer)}")
+            _print_texts(transfer.statustexts)
+        elif args.action == "current":
+            print(f"current item: {gm.set_current(gcs, args.seq)} (MISSION_CURRENT)")
+        else:
+            return _mission_start(gcs, args)
+    except gm.MissionRefused as ex:
+        print(f"error: {ex}", file=sys.stderr)
+        return EXIT_REFUSED
+    return EXIT_OK
+
+
+def _mission_start(gcs: GcsClient, args) -> int:
+    from tools.gcs_client import mission as gm
+
+    started = gm.start(gcs, args.first, arm=not args.no_arm, by_mode=args.by_mode)
+    for what, ack in started.acks:
+        code = _report_ack(what, ack)
+        if code != EXIT_OK:
+            return code
+    if not started.running:
+        print(f"error: {started.how} was accepted but no heartbeat showed AUTO, armed within 3 s", file=sys.stderr)
+        return EXIT_REFUSED
+    print(f"mission running: AUTO, armed (started with {started.how})", flush=True)
+    if not args.follow:
+        return EXIT_OK
+    flight = gm.follow(gcs, after=started, timeout_s=args.timeout,
+                       on_event=lambda event: print(_follow_line(event), flush=True))
+    if flight.completed:
+        print(f"mission complete: {len(flight.reached)} items reached in {flight.vehicle_duration_s:.1f} s "
+              f"(vehicle time, {flight.wall_duration_s:.1f} s wall)")
+        return EXIT_OK
+    print(f"mission not complete: {flight.reason}", file=sys.stderr)
+    return EXIT_REFUSED
+
+
 def _cmd_run(gcs: GcsClient, args) -> int:
-    from tools import scenarios
+    from tools import mission_run, scenarios
+
+    if args.scenario in mission_run.SCENARIOS:
+        return _run_mission(gcs, args)
 
     try:
         scenario = scenarios.build(args.scenario, args.rate, args.duration, args.option or [])
@@ -258,10 +366,64 @@ def _cmd_run(gcs: GcsClient, args) -> int:
     return EXIT_OK if result.completed else EXIT_REFUSED
 
 
-def _scenario_list() -> str:
-    from tools import scenarios
+def _cmd_session(args) -> int:
+    """session start | stop | status (module docstring); no vehicle link of its own but start's check."""
+    running = sessions.find_session(args.connect)
+    if args.action == "status":
+        if running is None:
+            print(f"no uuv-gcs session for {args.connect}")
+            return EXIT_REFUSED
+        up = time.time() - running.started_unix_s
+        print(f"session pid {running.pid}: vehicle link {running.connect}, commands through 127.0.0.1:"
+              f"{running.relay_port}, system id {running.system_id}, up {up:.0f} s, log {running.log_path}")
+        return EXIT_OK
+    if args.action == "stop":
+        if running is None:
+            print(f"no uuv-gcs session for {args.connect}")
+            return EXIT_OK
+        sessions.stop_session(running)
+        print(f"session pid {running.pid} stopped: the vehicle's GCS failsafe counts from now")
+        return EXIT_OK
+    if running is not None:
+        print(f"session pid {running.pid} already runs for {running.connect}")
+        return EXIT_OK
+    info = sessions.start_session(args.connect, system_id=args.sysid, signing_key_path=args.signing_key)
+    try:
+        key = read_key_file(args.signing_key) if args.signing_key else None
+        with GcsClient(info.relay, system_id=args.sysid, signing_key=key) as gcs:
+            hb = gcs.wait_heartbeat(args.wait)
+    except BaseException:
+        sessions.stop_session(info)
+        raise
+    print(f"session pid {info.pid} started: vehicle {hb.system_id}/{hb.component_id} "
+          f"({hb.mode_name}, {'armed' if hb.armed else 'disarmed'}) on {info.connect}, heartbeat as system "
+          f"{info.system_id} every second until `uuv-gcs session stop`; later uuv-gcs commands talk through it")
+    return EXIT_OK
 
-    return scenarios.describe_all()
+
+def _run_mission(gcs: GcsClient, args) -> int:
+    from tools import mission_run
+
+    if args.csv or args.rate is not None:
+        print("error: run mission takes no --csv or --rate: it streams no targets; the stack's log folder holds "
+              "the track (truth.csv) and the mission (mission.txt), which `uuv-plot truth.csv` draws together",
+              file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        scenario = mission_run.build(args.scenario, args.option or [])
+    except ValueError as ex:
+        print(f"error: {ex}", file=sys.stderr)
+        return EXIT_USAGE
+    result = mission_run.run(gcs, scenario, depth_m=args.depth, arm=not args.no_arm, timeout_s=args.duration,
+                             progress=lambda line: print(line, flush=True))
+    print(mission_run.summary(result))
+    return EXIT_OK if result.completed else EXIT_REFUSED
+
+
+def _scenario_list() -> str:
+    from tools import mission_run, scenarios
+
+    return scenarios.describe_all() + "\n" + mission_run.describe_all()
 
 
 class _ListScenarios(argparse.Action):
@@ -282,7 +444,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--retries", type=int, default=3, help="retries of a command or parameter request (default 3)")
     p.add_argument("--signing-key", default=None, metavar="FILE",
                    help="MAVLink 2 signing key file (32 bytes or 64 hex digits), as uuv-autopilot --signing-key")
+    p.add_argument("--no-session", action="store_true",
+                   help="talk to the vehicle directly even when a `uuv-gcs session` runs for --connect")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    se = sub.add_parser("session", help="start | stop | status: a background ground station that keeps the "
+                        "vehicle's GCS heartbeat alive between commands (they talk through it)")
+    se.add_argument("action", choices=("start", "stop", "status"))
 
     for name, text in (("arm", "arm the vehicle"), ("disarm", "disarm the vehicle")):
         a = sub.add_parser(name, help=text)
@@ -327,12 +495,31 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--seconds", type=float, default=None, help="stop after S wall seconds")
     w.add_argument("--interval", type=float, default=1.0, help="seconds between lines (default 1)")
 
-    r = sub.add_parser("run", help="fly a scripted scenario in GUIDED (see --list)")
+    mi = sub.add_parser("mission", help="missions: upload FILE | download FILE | clear | current SEQ | start")
+    msub = mi.add_subparsers(dest="action", required=True, metavar="ACTION")
+    up = msub.add_parser("upload", help="upload a QGroundControl .plan or QGC WPL 110 file (seq 0 = home)")
+    up.add_argument("file", metavar="FILE")
+    down = msub.add_parser("download", help="download the vehicle's mission to FILE (.plan: QGroundControl "
+                                            "plan, else QGC WPL 110)")
+    down.add_argument("file", metavar="FILE")
+    msub.add_parser("clear", help="clear the vehicle's mission (MISSION_CLEAR_ALL)")
+    cur = msub.add_parser("current", help="fly item SEQ next (MISSION_SET_CURRENT)")
+    cur.add_argument("seq", type=int, metavar="SEQ")
+    st = msub.add_parser("start", help="arm if disarmed, then MISSION_START (ArduSub: AUTO, armed)")
+    st.add_argument("--first", type=int, default=0, help="item to start from (default 0: where the mission stands)")
+    st.add_argument("--by-mode", action="store_true", help="switch to mode AUTO instead of sending MISSION_START")
+    st.add_argument("--no-arm", action="store_true", help="do not arm (fail if disarmed)")
+    st.add_argument("--follow", action="store_true",
+                    help="then report each MISSION_ITEM_REACHED and where the vehicle was, until the mission ends")
+    st.add_argument("--timeout", type=float, default=3600.0, help="--follow gives up after this vehicle time, s")
+
+    r = sub.add_parser("run", help="fly a scripted scenario in GUIDED, or a mission in AUTO (see --list)")
     r.add_argument("--list", action=_ListScenarios, nargs=0, help="list the scenarios and their options, then exit")
-    r.add_argument("scenario", help="paper, steps, roll180 or lawnmower")
+    r.add_argument("scenario", help="paper, steps, roll180, lawnmower or mission")
     r.add_argument("--depth", type=float, default=3.0, help="start depth, m (default 3; must stay below the surface)")
     r.add_argument("--rate", type=float, default=None, help="target stream rate, Hz (default: the scenario's)")
-    r.add_argument("--duration", type=float, default=None, help="vehicle seconds (default: the scenario's)")
+    r.add_argument("--duration", type=float, default=None,
+                   help="vehicle seconds (default: the scenario's; mission: the most it may take)")
     r.add_argument("--option", action="append", metavar="KEY=VALUE", help="a scenario option (see --list)")
     r.add_argument("--csv", default=None,
                    help="record sent targets and vehicle reports to this CSV (uuv-plot reads it)")
@@ -346,7 +533,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 _HANDLERS = {"arm": _cmd_arm, "disarm": _cmd_arm, "mode": _cmd_mode, "goto": _cmd_goto, "attitude": _cmd_attitude,
-             "param": _cmd_param, "watch": _cmd_watch, "run": _cmd_run}
+             "param": _cmd_param, "watch": _cmd_watch, "mission": _cmd_mission, "run": _cmd_run}
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -357,9 +544,22 @@ def main(argv: Sequence[str] | None = None) -> int:
             parse_mode(args.name)
         except ValueError as ex:
             parser.error(str(ex))
+    if args.command == "mission" and args.action == "upload":
+        from tools.mission_files import read_mission
+
+        try:
+            args.mission = read_mission(args.file)  # a bad file is said before any vehicle is looked for
+        except ConfigError as ex:
+            parser.error(str(ex))
+    args.session = None
     try:
+        if args.command == "session":
+            return _cmd_session(args)
+        if not args.no_session:
+            args.session = sessions.find_session(args.connect)
+        connect = args.session.relay if args.session is not None else args.connect
         key = read_key_file(args.signing_key) if args.signing_key else None
-        gcs = GcsClient(args.connect, system_id=args.sysid, reply_timeout_s=args.reply_timeout,
+        gcs = GcsClient(connect, system_id=args.sysid, reply_timeout_s=args.reply_timeout,
                         retries=args.retries, signing_key=key)
     except (ValueError, ConfigError) as ex:
         parser.error(str(ex))
@@ -368,7 +568,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_NO_VEHICLE
     try:
         hb = gcs.wait_heartbeat(args.wait)
-        print(f"vehicle {hb.system_id}/{hb.component_id}: {hb.mode_name}, {'armed' if hb.armed else 'disarmed'}",
+        via = f" (through uuv-gcs session pid {args.session.pid})" if args.session is not None else ""
+        print(f"vehicle {hb.system_id}/{hb.component_id}: {hb.mode_name}, {'armed' if hb.armed else 'disarmed'}{via}",
               flush=True)
         return _HANDLERS[args.command](gcs, args)
     except LinkError as ex:  # NoVehicleError among them

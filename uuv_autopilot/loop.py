@@ -8,7 +8,8 @@ controller state, the last sim-link state and the link-health times. Its
 ==================  ===========  =========  ===============================================
 task                rate         budget us  what
 ==================  ===========  =========  ===============================================
-sim_link_input      control      200        newest ODOMETRY (real time; lockstep: the tick's)
+sim_link_input      control      500        newest ODOMETRY (real time; lockstep: the tick's), readings queued
+navigation          control      1000       readings fed to the estimator; the state flown (estimate or truth)
 mavlink_input       every pass   1000       GCS messages: commands, targets, missions, params, sticks
 mission             every pass   300        upload re-requests and timeouts, AUTO's events, MISSION_CURRENT
 failsafe            every pass   100        failsafe decisions (failsafe.py), applied
@@ -17,13 +18,16 @@ controller          control      1500       reference models + law + adaptation 
 send_thrust         control      300        one RawCommand (zeros when not controlling)
 can_poll            every pass   500        ESC Status / NodeStatus, own NodeStatus
 controller_log      control      200        one row of the controller log
+nav_log             control      200        one row of the navigation log (estimate beside truth)
 telemetry           50 Hz        2000       streams due on each link, PARAM_VALUE lists
 param_flush         1 Hz         20000      write changed parameters (atomic)
 status_line         1 Hz         300        one machine-readable status line (stderr)
 ==================  ===========  =========  ===============================================
 
 The control tasks of one tick hand each other a frozen :class:`Tick`: the
-sim-link input starts it with the pose of the tick, the mode adds its
+navigation task starts it with the pose of the tick (the estimate or the
+truth, ``uuv_autopilot.estimation``; the truth is kept beside it for the
+navigation log and the comparison), the mode adds its
 command, the controller its output and the reference it tracked; the
 thrust, the log and (until the next tick) the telemetry read it. What is
 reported is built from one frozen :class:`~uuv_autopilot.status.AutopilotSnapshot`
@@ -81,8 +85,17 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from protocols.ardusub import MAV_TYPE_GCS, Mode, MsgId, Result, Severity
-from protocols.simlink import SimState
+from protocols.ardusub import (
+    MAV_TYPE_GCS,
+    STATE_TEXT_MESSAGE,
+    TARGET_REFUSED,
+    FsGcsAction,
+    Mode,
+    MsgId,
+    Result,
+    Severity,
+)
+from protocols.simlink import SimState, time_usec_from_s
 from uuv_autopilot import status as st
 from uuv_autopilot import telemetry as tm
 from uuv_autopilot.clock import LockstepClock, LockstepEvent, WallClock
@@ -103,10 +116,11 @@ from uuv_autopilot.commands import (
     handle_command,
     handle_set_mode,
 )
+from uuv_autopilot.estimation import StateEstimation, StateSource
 from uuv_autopilot.failsafe import FailsafeDecision, FailsafeInputs, FailsafeMonitor
 from uuv_autopilot.gnc.controller import ControllerOutput, ControllerState
 from uuv_autopilot.gnc.geo import GlobalOrigin
-from uuv_autopilot.interfaces import ControllerLog, GcsLinks, IntervalScheduler, SimLink, ThrusterBus
+from uuv_autopilot.interfaces import ControllerLog, GcsLinks, IntervalScheduler, NavigationLog, SimLink, ThrusterBus
 from uuv_autopilot.mavlink_messages import (
     CommandInt,
     CommandLong,
@@ -148,7 +162,7 @@ CONTROL = "control"  # a task of the control tick
 EVERY_PASS = "every pass"  # control ticks and idle passes
 IDLE_WAKE_S = 0.01  # lockstep: longest wait for ODOMETRY before an idle pass
 TELEMETRY_HZ = 50.0
-TEXT_RATE_LIMIT_S = 2.0  # the same refusal text at most this often
+TEXT_RATE_LIMIT_S = 2.0  # a refusal text repeated more often than this is said once (Autopilot.text)
 OVERRUN_REPORT_PERIOD_S = 10.0  # overruns are logged at most this often
 HOME_NED_M = (0.0, 0.0, 0.0)  # home starts at the origin of the local frame (DO_SET_HOME moves it)
 AUTOPILOT_UID_BASE = 0x5555_0000  # AUTOPILOT_VERSION.uid = base + SYSID_THISMAV
@@ -215,6 +229,8 @@ class Autopilot:
         status_sink: Callable[[str], None] | None = None,
         missions: MissionService | None = None,
         origin: GlobalOrigin | None = None,
+        state_source: StateSource = StateSource.TRUTH,
+        nav_log: NavigationLog | None = None,
     ) -> None:
         self.vehicle_context = vehicle
         self.params = params
@@ -227,6 +243,7 @@ class Autopilot:
         self._unix = unix
         self._perf = perf
         self.controller_log = controller_log
+        self.nav_log = nav_log
         self.status_sink = status_sink
         self.boot_wall_s = wall()
 
@@ -252,8 +269,11 @@ class Autopilot:
         self.mode_entered_wall_s = self.boot_wall_s
         self.armed_wall_s: float | None = None
 
-        self.state: SimState | None = None
-        self.state_wall_s: float | None = None
+        self.estimation = StateEstimation(vehicle.vehicle, state_source)
+        self.truth: SimState | None = None  # the last ODOMETRY: the plant's ground truth
+        self.truth_wall_s: float | None = None
+        self.state: SimState | None = None  # what the controller flies on: the estimate or the truth
+        self.state_wall_s: float | None = None  # when it was last fresh
         self._tick_state: SimState | None = None
         self.tick = IDLE
         self.pilot = PilotInput()
@@ -265,6 +285,7 @@ class Autopilot:
         self.missions = missions if missions is not None else MissionService(MissionStore())
         self._mission_current_sent: CurrentOut | None = None
         self.decision: FailsafeDecision | None = None
+        self.disarm_reason: tuple[float, str] | None = None  # (vehicle time, why) of the last disarm
         self.failed: frozenset[int] = frozenset()
         self.rawcommands_sent = 0
         self.errors = 0
@@ -279,7 +300,8 @@ class Autopilot:
 
         self.tasks: tuple[Task, ...] = (
             #    task               rate          budget_us  what
-            Task("sim_link_input", CONTROL, 200, self._sim_link_input),
+            Task("sim_link_input", CONTROL, 500, self._sim_link_input),  # real time: decodes the readings too
+            Task("navigation", CONTROL, 1000, self._navigation),
             Task("mavlink_input", EVERY_PASS, 1000, self._mavlink_input),
             Task("mission", EVERY_PASS, 300, self._mission),
             Task("failsafe", EVERY_PASS, 100, self._failsafe),
@@ -288,6 +310,7 @@ class Autopilot:
             Task("send_thrust", CONTROL, 300, self._send_thrust),
             Task("can_poll", EVERY_PASS, 500, self._can_poll),
             Task("controller_log", CONTROL, 200, self._log_row),
+            Task("nav_log", CONTROL, 200, self._nav_log_row),
             Task("telemetry", TELEMETRY_HZ, 2000, self._telemetry),
             Task("param_flush", 1.0, 20000, self._param_flush),
             Task("status_line", 1.0, 300, self._status_line),
@@ -319,13 +342,17 @@ class Autopilot:
             if not self.sim.wait(IDLE_WAKE_S):
                 self._pass(control=False)
                 return
-            states = self.sim.receive()
-            if not states:
+            items = self.sim.receive()
+            ticked = False
+            for item in items:
+                if isinstance(item, SimState):
+                    self._tick_state = item
+                    self._pass(control=True)
+                    ticked = True
+                else:  # a reading: the estimator takes it at the tick of the ODOMETRY that follows it
+                    self.estimation.add(item)
+            if not ticked:
                 self._pass(control=False)
-                return
-            for state in states:
-                self._tick_state = state
-                self._pass(control=True)
         else:
             self.clock.wait_next()
             self._pass(control=True)
@@ -420,6 +447,8 @@ class Autopilot:
             log.exception("could not close the CAN link")
         if self.controller_log is not None:
             self.controller_log.close()
+        if self.nav_log is not None:
+            self.nav_log.close()
         try:
             self.params.flush()
         except Exception:
@@ -443,15 +472,17 @@ class Autopilot:
         return Pose(s.position_ned_m, s.q, s.velocity_body_ms + s.rates_body_rads)
 
     def text(self, severity: Severity, text: str, *, limit: bool = False) -> None:
-        """Queue a STATUSTEXT for every link (and the log); limit: at most once per TEXT_RATE_LIMIT_S."""
+        """Queue a STATUSTEXT for every link (and the log); limit: once per run of repeats closer than
+        TEXT_RATE_LIMIT_S (a refusal is told once, not once per target of a stream)."""
         now = self._wall()
         if limit:
-            last = self._text_times.get(text)
-            if last is not None and now - last < TEXT_RATE_LIMIT_S:
-                return
+            # said once while it keeps coming (each repeat within the window extends it), again after a pause;
             # texts carry numbers (a refused target's value): keep only the ones still inside their window
+            last = self._text_times.get(text)
             self._text_times = {t: s for t, s in self._text_times.items() if now - s < TEXT_RATE_LIMIT_S}
             self._text_times[text] = now
+            if last is not None and now - last < TEXT_RATE_LIMIT_S:
+                return
         log.log(logging.WARNING if severity <= Severity.WARNING else logging.INFO, "%s", text)
         self.gcs.statustext(severity, text)
 
@@ -506,6 +537,7 @@ class Autopilot:
         self.armed = False
         self.armed_wall_s = None
         self.tick = IDLE
+        self.disarm_reason = (self.vehicle_time_s, why)
         self.text(Severity.CRITICAL if why != "Disarmed" else Severity.INFO, why)
 
     def _set_mode(self, mode: Mode) -> bool:
@@ -541,10 +573,13 @@ class Autopilot:
 
     def _sim_link_input(self) -> None:
         now = self._wall()
+        previous, self.tick = self.tick, IDLE
         if isinstance(self.clock, LockstepClock):
             state = self._tick_state
+            if state is None:  # iterate() sets it before every control pass
+                return
             event = self.clock.observe(state.time_usec, state.reset_counter)
-            self._take_state(state, now, restarted=event is LockstepEvent.RESTART)
+            self._take_truth(state, now, restarted=event is LockstepEvent.RESTART)
             period = self.clock.period_s
             if event is LockstepEvent.TICK:
                 self.vehicle_time_s += period
@@ -553,28 +588,49 @@ class Autopilot:
                     self._rebuild_controller(period)
             if event is LockstepEvent.REPEAT:
                 # answered with the last RawCommand: what was computed for this time stands
-                self.tick = Tick(self.pose(), output=self.tick.output, reference=self.tick.reference, repeat=True)
-                return
+                self.tick = Tick(self.pose(), output=previous.output, reference=previous.reference, repeat=True)
         else:
             newest, restarted = None, False
-            for state in self.sim.receive():
-                before = newest if newest is not None else self.state
-                if before is not None and (state.reset_counter != before.reset_counter
-                                           or state.time_usec < before.time_usec):
+            for item in self.sim.receive():
+                if not isinstance(item, SimState):
+                    self.estimation.add(item)
+                    continue
+                before = newest if newest is not None else self.truth
+                if before is not None and (item.reset_counter != before.reset_counter
+                                           or item.time_usec < before.time_usec):
                     restarted = True
-                newest = state
+                    self.estimation.discard_pending()  # readings of the plant that went away
+                newest = item
             if newest is not None:
-                self._take_state(newest, now, restarted=restarted)
-        self.tick = Tick(self.pose())
+                self._take_truth(newest, now, restarted=restarted)
 
-    def _take_state(self, state: SimState, now_wall: float, *, restarted: bool) -> None:
+    def _take_truth(self, state: SimState, now_wall: float, *, restarted: bool) -> None:
         if restarted:
             self.text(Severity.WARNING, "Sim link: plant restarted")
             self._disarm("Disarmed: plant restarted")
             self._mode_entered = False
             self.cstate = self.controller.reset_adaptation(self.cstate)
-        self.state = state
-        self.state_wall_s = now_wall
+            self.estimation.reset()
+        self.truth = state
+        self.truth_wall_s = now_wall
+
+    def _navigation(self) -> None:
+        """The tick's readings into the estimator; the state flown (uuv_autopilot.estimation) and the tick's pose."""
+        est = self.estimation
+        before = est.time_s
+        est.update()
+        if est.source is StateSource.TRUTH:
+            self.state, self.state_wall_s = self.truth, self.truth_wall_s
+        elif (s := est.estimate()) is not None and est.time_s > before:
+            counter = 0 if self.truth is None else self.truth.reset_counter
+            self.state = SimState(time_usec_from_s(s.time_s), s.position_ned_m, s.q, s.velocity_body_ms,
+                                  s.rates_body_rads, counter)
+            self.state_wall_s = self._wall()
+        announcement = est.health_text()
+        if announcement is not None:
+            self.text(*announcement)
+        if not self.tick.repeat:
+            self.tick = Tick(self.pose())
 
     def _mavlink_input(self) -> None:
         now = self._wall()
@@ -622,6 +678,11 @@ class Autopilot:
                 esc_alive=self._esc_alive(now),
                 params_problem=self.params_problem,
                 arming_check=self.settings.arming_check,
+                ekf_problem=self.estimation.prearm_problem(),
+                gcs_sysid=self.settings.gcs_sysid,
+                gcs_heartbeat_age_s=None if self.gcs_heartbeat_wall_s is None else now - self.gcs_heartbeat_wall_s,
+                gcs_timeout_s=(None if self.settings.failsafe.gcs_action is FsGcsAction.DISABLED
+                               else self.settings.failsafe.gcs_timeout_s),
             ),
             pose=pose,
             limits=self.settings.limits,
@@ -648,7 +709,10 @@ class Autopilot:
             interval = sched.interval_us(action.message_id)
             self.gcs.reply(source, lambda mav: tm.encode_message_interval(mav, action.message_id, interval))
         elif isinstance(action, SendMessageAction):
-            result = self._request_message(sched, action.message_id)
+            if action.message_id == STATE_TEXT_MESSAGE:
+                self._state_text()
+            else:
+                result = self._request_message(sched, action.message_id)
         elif isinstance(action, RepositionAction):
             if action.switch_to_guided and not self._set_mode(Mode.GUIDED):
                 return Result.FAILED
@@ -687,9 +751,20 @@ class Autopilot:
 
     def _request_message(self, sched: IntervalScheduler, message_id: int) -> Result:
         if message_id in (MsgId.GPS_GLOBAL_ORIGIN, MsgId.HOME_POSITION) and self.origin is None:
-            self.text(Severity.WARNING, "No global origin: send SET_GPS_GLOBAL_ORIGIN")
+            self.text(Severity.WARNING, "No global origin: send SET_GPS_GLOBAL_ORIGIN", limit=True)
             return Result.DENIED
         return sched.request(message_id)
+
+    def _state_text(self) -> None:
+        """Why the vehicle is armed or disarmed, for a ground station that was not listening then (ardusub Refusals)."""
+        if self.armed:
+            since = self.armed_wall_s if self.armed_wall_s is not None else self._wall()
+            self.text(Severity.INFO, f"Armed in {self.mode.name} for {self._wall() - since:.0f} s")
+        elif self.disarm_reason is None:
+            self.text(Severity.INFO, "Disarmed since boot")
+        else:
+            when, why = self.disarm_reason
+            self.text(Severity.INFO, f"{why} ({self.vehicle_time_s - when:.0f} s ago)")
 
     def _ack(self, msg: CommandLong | CommandInt | SetMode, result: Result) -> None:
         command = msg.command if isinstance(msg, (CommandLong, CommandInt)) else int(MsgId.SET_MODE)
@@ -699,11 +774,11 @@ class Autopilot:
     def _on_target(self, msg: SetPositionTargetLocalNed | SetPositionTargetGlobalInt | SetAttitudeTarget,
                    now: float) -> None:
         if self.mode.number is not Mode.GUIDED:
-            self.text(Severity.WARNING, "Target ignored: not in GUIDED", limit=True)
+            self.text(Severity.WARNING, f"{TARGET_REFUSED}not in GUIDED", limit=True)
             return
         pose = self.pose()
         if pose is None or not self._enter_mode():
-            self.text(Severity.WARNING, "Target refused: no fresh sim-link state", limit=True)
+            self.text(Severity.WARNING, f"{TARGET_REFUSED}no fresh sim-link state", limit=True)
             return
         if isinstance(msg, SetPositionTargetLocalNed):
             target = local_position_target(msg, pose.position_ned_m, pose.q, self.settings.limits)
@@ -713,7 +788,7 @@ class Autopilot:
         else:
             target = attitude_target(msg, self.settings.limits)
         if isinstance(target, Rejected):
-            self.text(Severity.WARNING, target.reason, limit=True)
+            self.text(Severity.WARNING, f"{TARGET_REFUSED}{target.reason}", limit=True)
             return
         if isinstance(msg, SetAttitudeTarget):
             self.mode.set_attitude_target(target)
@@ -774,6 +849,7 @@ class Autopilot:
                 last_gcs_heartbeat_s=self.gcs_heartbeat_wall_s,
                 last_pilot_s=last_pilot,
                 last_target_s=self.target_wall_s,
+                target_moves=isinstance(self.mode, GuidedMode) and self._mode_entered and self.mode.target_moves,
             )
         )
         self.decision = d
@@ -782,7 +858,7 @@ class Autopilot:
         if d.set_mode is not None and self.state_fresh(now):
             self._set_mode(d.set_mode)
         if d.disarm:
-            self._disarm("Disarmed by failsafe")
+            self._disarm(f"Disarmed by failsafe: {d.disarm_reason}")
         if d.hold_target and isinstance(self.mode, GuidedMode) and self._mode_entered:
             self.mode.hold_last()
         if d.pilot_neutral:
@@ -838,6 +914,10 @@ class Autopilot:
         self.cstate = self.controller.coast(self.cstate)
         self.rawcommands_sent += 1
 
+    def _nav_log_row(self) -> None:
+        if self.nav_log is not None and not self.tick.repeat and self.truth is not None:
+            self.nav_log.write(self.truth, self.estimation)
+
     def _log_row(self) -> None:
         tick = self.tick
         if self.controller_log is None or tick.output is None or tick.repeat or tick.pose is None:
@@ -889,6 +969,8 @@ class Autopilot:
             uid=AUTOPILOT_UID_BASE + self.settings.sysid,
             rawcommands_sent=self.rawcommands_sent,
             errors=self.errors,
+            ekf=self.estimation.status,
+            last_failsafe=self.failsafes.last_triggered,
         )
 
     def _telemetry(self) -> None:

@@ -33,6 +33,7 @@ from typing import Any
 
 from protocols.ardusub import MAV_COMP_ID_AUTOPILOT1, MsgId, Severity
 from uuv_autopilot.gcs_link import Clock, DatagramSocket, GcsLink, LinkSpec, LinkStats, Signing, TlogWriter
+from uuv_autopilot.log_budget import LogBudget
 from uuv_autopilot.mavlink_messages import (
     Inbound,
     ParamRequestList,
@@ -53,6 +54,7 @@ from uuv_autopilot.telemetry import (
     encode_attitude_quaternion,
     encode_attitude_target,
     encode_autopilot_version,
+    encode_ekf_status_report,
     encode_esc_telemetry,
     encode_global_position_int,
     encode_gps_global_origin,
@@ -98,6 +100,8 @@ def _encode(msg_id: int, mav: Any, f: TelemetryFrame) -> list[Any]:
         if f.origin is None or f.home_ned_m is None:
             return []
         return [encode_home_position(mav, f.origin, f.home_ned_m, f.unix_time_s)]
+    if msg_id == MsgId.EKF_STATUS_REPORT:
+        return [encode_ekf_status_report(mav, f.ekf)] if f.ekf is not None else []
     if msg_id == MsgId.MISSION_CURRENT:
         return [encode_mission_current(mav, f.mission_current)] if f.mission_current is not None else []
     if msg_id in (MsgId.POSITION_TARGET_LOCAL_NED, MsgId.ATTITUDE_TARGET):
@@ -131,6 +135,7 @@ class GroundStation:
         *,
         signing: Signing | None = None,
         tlog_path: Path | str | None = None,
+        log_budget: LogBudget | None = None,
         wall_clock: Clock = time.time,
         component_id: int = MAV_COMP_ID_AUTOPILOT1,
         socks: Sequence[DatagramSocket] | None = None,
@@ -143,7 +148,7 @@ class GroundStation:
                 f"give 1..{MAX_GCS_LINKS} GCS links (SR0_..SR{MAX_GCS_LINKS - 1}_ rates), got {len(specs)}")
         self.store = store
         self.signing = signing if signing is not None else Signing(wall_clock=wall_clock)
-        self.tlog = TlogWriter(tlog_path, wall_clock) if tlog_path is not None else None
+        self.tlog = TlogWriter(tlog_path, wall_clock, budget=log_budget) if tlog_path is not None else None
         self.params = ParamProtocol(store)
         system_id = store.get_int("SYSID_THISMAV")
         self.links: list[GcsLink] = []

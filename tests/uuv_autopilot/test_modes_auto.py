@@ -96,8 +96,8 @@ def test_waypoints_are_flown_in_order_with_their_hold_then_the_vehicle_holds_at_
     assert v.reached() == [1, 2] and v.mode.state is MissionState.COMPLETE
     assert v.of(MissionFinished) == [MissionFinished(2)]
     assert "Mission complete, holding position" in v.texts() and "Reached command #2" in v.texts()
-    held = v.setpoint.position
-    assert held.x_t == pytest.approx((10.0, 5.0, 5.0)) and held.v_t == (0.0, 0.0, 0.0)
+    held = v.setpoint.position  # the stopping point of this vehicle, which is one period behind the carrot
+    assert held.x_t == pytest.approx((10.0, 5.0, 5.0), abs=1e-3) and held.v_t == (0.0, 0.0, 0.0)
 
 
 def test_a_waypoint_without_hold_or_radius_is_passed_when_the_carrot_arrives_not_waiting_for_the_vehicle():
@@ -160,7 +160,8 @@ def test_condition_yaw_turns_to_the_heading_and_holds_it_until_the_next_navigati
     v = Ideal(auto(other(1, C.CONDITION_YAW, param1=90.0, param2=10.0), local(2, C.NAV_WAYPOINT, 20.0, 0.0, 5.0),
                    local(3, C.NAV_WAYPOINT, 20.0, -20.0, 5.0)))
     v.fly(5.0)
-    assert heading(v.pose.q) == pytest.approx(math.radians(50.0), abs=math.radians(1.0))  # 10 deg/s
+    ramp_s = 10.0 / 30.0  # up to 10 deg/s at the default 30 deg/s^2 (UUV_REF_ATT_ACC)
+    assert heading(v.pose.q) == pytest.approx(math.radians(10.0 * (5.0 - ramp_s / 2)), abs=math.radians(0.1))
     assert v.setpoint.attitude.omega_t[2] == pytest.approx(math.radians(10.0))
     v.fly(5.0)
     assert 1 in v.reached()
@@ -168,6 +169,40 @@ def test_condition_yaw_turns_to_the_heading_and_holds_it_until_the_next_navigati
     assert heading(v.pose.q) == pytest.approx(math.radians(90.0))  # held while flying north to item 2
     v.fly(10.0)
     assert v.current() == [2, 3] and heading(v.pose.q) == pytest.approx(-math.pi / 2)  # then along the path west
+
+
+def test_condition_yaw_starts_and_stops_its_turn_at_the_acceleration_limit_and_never_passes_the_heading():
+    """A turn whose rate stops at once makes a filtered reference overshoot (18 deg in closed loop,
+    test_auto_flight): the target is a rest-to-rest turn within UUV_REF_ATT_ACC, followed as given."""
+    v = Ideal(auto(other(1, C.CONDITION_YAW, param1=90.0, param2=20.0), local(2, C.NAV_LOITER_UNLIM)))
+    a = SETTINGS.yaw_accel_rads2
+    headings, rates, accels = [], [], []
+    for _ in range(round(8.0 / DT)):
+        v.fly(DT)
+        att = v.setpoint.attitude
+        headings.append(heading(att.q_t))
+        rates.append(att.omega_t[2])
+        accels.append(att.omega_t_dot[2])
+        assert att.follow  # a consistent trajectory: the reference takes it as given
+    assert max(headings) <= math.radians(90.0) + 1e-12 and headings[-1] == pytest.approx(math.radians(90.0))
+    assert max(abs(r1 - r0) for r0, r1 in zip(rates, rates[1:])) <= a * DT + 1e-12
+    assert max(rates) == pytest.approx(math.radians(20.0)) and rates[-1] == 0.0
+    assert max(accels) == pytest.approx(a) and min(accels) == pytest.approx(-a)
+    assert v.reached() == [1]
+
+
+def test_condition_yaw_turns_from_where_the_vehicle_points_not_from_a_path_heading_it_has_not_turned_to():
+    mode = auto(local(1, C.NAV_WAYPOINT, 0.0, 10.0, 5.0, param1=1.0), other(2, C.DO_CHANGE_SPEED, param2=1.0),
+                other(3, C.CONDITION_YAW, param1=90.0), local(4, C.NAV_WAYPOINT, 0.0, 0.0, 5.0))
+    mode.enter(START)
+    pose, psi_t = START, []
+    while len(psi_t) < 10:  # the vehicle follows the carrot but never turns: it still points north
+        command = mode.update(ModeInput(DT, pose))
+        pose = Pose(tuple(command.setpoint.position.x_t), START.q, (0.0,) * 6)
+        if any(isinstance(e, ItemReached) and e.seq == 2 for e in mode.take_events()) or psi_t:
+            psi_t.append(heading(command.setpoint.attitude.q_t))
+    # leg 4 runs west (path heading -90); the turn to 90 starts from north and goes right, not from -90
+    assert psi_t[-1] > 0.0 and all(b >= a for a, b in zip(psi_t[2:], psi_t[3:]))
 
 
 def test_a_relative_condition_yaw_to_the_left_subtracts_from_the_heading():
@@ -229,7 +264,7 @@ def test_rtl_goes_straight_to_home_at_the_surface_and_do_set_home_moves_home():
     v.fly(60.0)
     assert v.of(HomeSet) == [HomeSet((4.0, 0.0, 0.0))]
     assert v.reached() == [1, 2, 3, 4]
-    assert v.pose.position_ned_m == pytest.approx((4.0, 0.0, -0.1))
+    assert v.pose.position_ned_m == pytest.approx((4.0, 0.0, -0.1), abs=5e-3)  # held where it stopped
 
 
 def test_nav_delay_holds_for_its_time():
@@ -285,7 +320,7 @@ def test_a_mission_uploaded_in_flight_takes_over_after_the_running_command():
     mode.replace_mission(Mission((MissionItem(0, 0, 16), local(1, C.NAV_WAYPOINT, 3.0, 0.0, 5.0),
                                   local(2, C.NAV_WAYPOINT, 3.0, 3.0, 5.0))))
     v.fly(30.0)
-    assert v.current() == [1, 2] and v.pose.position_ned_m == pytest.approx((3.0, 3.0, 5.0))
+    assert v.current() == [1, 2] and v.pose.position_ned_m == pytest.approx((3.0, 3.0, 5.0), abs=1e-3)
 
 
 def test_auto_starts_from_start_seq_when_resuming():
@@ -300,3 +335,14 @@ def test_every_started_item_is_announced_as_ardupilot_does():
     v.fly(0.1)
     assert v.texts()[:2] == ["Mission: 1 ChangeSpeed", "Mission: 2 LoitUnlim"]
     assert all(e.severity in (Severity.INFO, Severity.WARNING) for e in v.of(MissionText))
+
+
+def test_at_the_end_the_vehicle_holds_where_it_stops_at_the_acceleration_limit_not_above_surface_depth():
+    """ArduSub's auto_loiter_start: the stopping point of the vehicle, not the target it may not reach."""
+    moving = Pose((0.0, 0.0, 0.5), (1.0, 0.0, 0.0, 0.0), (1.0, 0.0, -2.0, 0.0, 0.0, 0.0))  # 1 m/s north, 2 m/s up
+    mode = auto(other(1, C.DO_CHANGE_SPEED, param2=0.8))  # no navigation item: the mission ends at entry
+    mode.enter(moving)
+    assert mode.state is MissionState.COMPLETE
+    held = mode.update(ModeInput(DT, moving)).setpoint.position.x_t
+    a, a_z = AUTO_SETTINGS.accel_mss, AUTO_SETTINGS.accel_z_mss
+    assert held == pytest.approx((1.0 / (2 * a), 0.0, -0.1)) and 0.5 - 4.0 / (2 * a_z) < -0.1  # clamped

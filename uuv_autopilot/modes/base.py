@@ -87,7 +87,8 @@ class ModeSettings:
     pilot_speed_up_ms: float = 1.0  # PILOT_SPEED_UP
     pilot_speed_down_ms: float = 1.0  # PILOT_SPEED_DN (0 there = PILOT_SPEED_UP)
     yaw_rate_rads: float = math.radians(30.0)  # full yaw stick
-    surface_depth_m: float = -0.1  # SURFACE_DEPTH
+    yaw_accel_rads2: float = math.radians(30.0)  # UUV_REF_ATT_ACC: AUTO's CONDITION_YAW turns start and stop at it
+    surface_depth_m: float = 0.1  # -SURFACE_DEPTH (NED depth of the surfaced vehicle)
     surface_speed_ms: float = 0.5  # WPNAV_SPEED_UP
     max_depth_m: float = 100.0  # UUV_MAX_DEPTH
 
@@ -253,6 +254,12 @@ class TargetPose:
             AttitudeTarget(self.q_t, self.omega_t, self.omega_t_dot, self.follow_attitude),
             override,
         )
+
+    @property
+    def moves(self) -> bool:
+        """The target moves on by itself: a velocity, acceleration or rate, or a trajectory being followed."""
+        motion = (self.v_t, self.a_t, self.j_t, self.omega_t, self.omega_t_dot, self.omega_t_ddot)
+        return self.follow_position or self.follow_attitude or any(c != 0.0 for v in motion for c in v)
 
     def advance(self, dt_s: float) -> None:
         """Move the target one period along its own velocity, acceleration, rate and angular acceleration."""
