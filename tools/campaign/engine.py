@@ -28,6 +28,7 @@ import logging
 import multiprocessing
 import os
 import signal
+import threading
 import traceback
 import uuid
 from collections import deque
@@ -84,6 +85,9 @@ def _serve(conn, spec: CampaignSpec, task: Task) -> None:
 @contextmanager
 def _sigint_ignored() -> Iterator[None]:
     """A child started meanwhile inherits SIGINT ignored from its first instruction (Python keeps it so)."""
+    if threading.current_thread() is not threading.main_thread():  # only the main thread may set handlers
+        yield
+        return
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         yield
