@@ -37,6 +37,10 @@ pause of this shared machine does not move it. Sections (``--only NAME``):
   real time: CPU seconds per simulated second per vehicle, whether every one
   kept real time, and how many vehicles the machine's cores hold
   (tools.fleet_bench).
+- campaign: uuv-campaign's runs per second (the paper scenario, 20 s) on 1 and
+  2 workers of its process pool and on a 2-worker Dask LocalCluster, the
+  scaling efficiency, and one run in process against the same run through
+  the two-process lockstep stack (tools.campaign.bench).
 """
 
 from __future__ import annotations
@@ -550,6 +554,14 @@ def mission_figures() -> list[Figure]:
     return figures(quick=QUICK)
 
 
+def campaign_figures() -> list[Figure]:
+    """uuv-campaign's runs per second on 1 and 2 pool workers and a 2-worker LocalCluster, and one run in process
+    against the two-process stack (tools.campaign.bench)."""
+    from tools.campaign.bench import figures
+
+    return figures(quick=QUICK)
+
+
 def vehicles_figures() -> list[Figure]:
     from tools.fleet_bench import vehicles_figures as figures  # it imports this module
 
@@ -566,6 +578,7 @@ SECTIONS: dict[str, Callable[[], list[Figure]]] = {
     "loop": autopilot_figures,
     "mission": mission_figures,
     "vehicles": vehicles_figures,
+    "campaign": campaign_figures,
 }
 
 

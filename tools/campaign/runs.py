@@ -17,6 +17,11 @@ of the run, the same files uuv-plot reads):
 - ``theta_ratio_min`` / ``theta_ratio_max``: the range of the inertia estimates
   over their start values (how far the adaptation went);
 - ``failsafes``: the autopilot's failsafes that triggered (names, ``|``-joined);
+- the error over time, for percentile bands across runs (uuv-plot on a
+  campaign): the largest position (m) and attitude (deg) error of each of
+  SERIES_BINS equal bins (fewer when its samples are sparser) of the scenario's span (robustness: the moves
+  end to end, each against its own target; streamed: the scenario's
+  duration, the ground station's errors), NaN where a run has no sample;
 - ``passed``: robustness: every move passed (tools.robustness: reached within
   tolerance by reach_s and held, no saturation while holding, theta^ inside
   its bounds); a streamed scenario: it completed (armed in GUIDED to the
@@ -45,6 +50,7 @@ from tools.cycle_metrics import per_cycle
 from uuv_autopilot.controller_log import read_log
 
 TAIL_S = 0.3  # simulation time run on after a streamed scenario's last target, as uuv-sim does
+SERIES_BINS = 100  # a run's error-over-time series: small enough for every record, fine enough for bands
 
 
 @dataclass(frozen=True)
@@ -61,7 +67,11 @@ class RunRecord:
     metrics: tuple[tuple[str, float], ...] = ()
     failsafes: str = ""
     error: str = ""
+    failure: str = ""  # a flown run that did not pass: why
     phases: tuple[str, ...] = field(default=())  # the phase names, in order (p1 = phases[0], ...)
+    series_bin_s: float = 0.0  # the error series' bin width (bin i spans i * series_bin_s ..)
+    series_position_m: tuple[float, ...] = ()
+    series_angle_deg: tuple[float, ...] = ()
 
     def row(self) -> dict[str, object]:
         out: dict[str, object] = {"index": self.index, "seed": self.seed, "status": self.status,
@@ -69,6 +79,7 @@ class RunRecord:
         out.update(dict(self.draws))
         out.update(dict(self.metrics))
         out["failsafes"] = self.failsafes
+        out["failure"] = self.failure
         out["error"] = self.error
         return out
 
@@ -89,14 +100,15 @@ def run_one(spec: CampaignSpec, index: int, log_dir: str | Path | None = None) -
         with InProcessFlight(stack_setup(spec, d), folder) as flight:
             try:
                 if spec.scenario == "robustness":
-                    metrics, passed, phases = _robustness(spec, flight)
+                    metrics, failure, phases, series = _robustness(spec, flight)
                 else:
-                    metrics, passed, phases = _streamed(spec, flight, folder)
+                    metrics, failure, phases, series = _streamed(spec, flight, folder)
             finally:
                 sim_s = flight.sim_time()
             failsafes = "|".join(flight.failsafes())
-        return RunRecord(index, spec.seed, "ok", passed, time.perf_counter() - wall0, sim_s, d.values,
-                         tuple(metrics), failsafes, phases=phases)
+        return RunRecord(index, spec.seed, "ok", not failure, time.perf_counter() - wall0, sim_s, d.values,
+                         tuple(metrics), failsafes, failure=failure, phases=phases, series_bin_s=series[0],
+                         series_position_m=series[1], series_angle_deg=series[2])
     except Exception:
         return RunRecord(index, spec.seed, "error", False, time.perf_counter() - wall0, sim_s,
                          d.values if d is not None else (), error=traceback.format_exc(limit=8))
@@ -105,6 +117,24 @@ def run_one(spec: CampaignSpec, index: int, log_dir: str | Path | None = None) -
             lg.setLevel(level)
         if log_dir is None:
             shutil.rmtree(folder, ignore_errors=True)
+
+
+Series = tuple[float, tuple[float, ...], tuple[float, ...]]
+
+
+def error_series(t: np.ndarray, e_pos: np.ndarray, e_ang: np.ndarray, span_s: float, sample_s: float) -> Series:
+    """(bin width, largest position error per bin, largest attitude error per bin) over 0..span_s: SERIES_BINS
+    bins, fewer when the samples (sample_s apart) are too sparse for that many."""
+    bin_s = max(span_s / SERIES_BINS, sample_s)
+    n = max(1, math.ceil(span_s / bin_s - 1e-9))
+    inside = (t >= 0.0) & (t <= span_s + 1e-9)
+    k = np.minimum(np.floor(t[inside] / bin_s + 1e-9).astype(int), n - 1)  # a sample at a bin's start is in it
+    out = []
+    for e in (e_pos, e_ang):
+        peak = np.full(n, math.nan)
+        np.fmax.at(peak, k, e[inside])
+        out.append(tuple(float(x) for x in peak))
+    return bin_s, out[0], out[1]
 
 
 def _common(flight, controller, t0: float, names: tuple[str, ...]) -> list[tuple[str, float]]:
@@ -118,7 +148,10 @@ def _common(flight, controller, t0: float, names: tuple[str, ...]) -> list[tuple
             ("theta_ratio_min", float(np.nanmin(ratio))), ("theta_ratio_max", float(np.nanmax(ratio)))]
 
 
-def _robustness(spec: CampaignSpec, flight) -> tuple[list[tuple[str, float]], bool, tuple[str, ...]]:
+Outcome = tuple[list[tuple[str, float]], str, tuple[str, ...], Series]  # metrics, failure ("": passed), phases
+
+
+def _robustness(spec: CampaignSpec, flight) -> Outcome:
     moves, timing = spec.settings.moves, spec.settings.timing
     starts = robustness.fly_moves(flight, moves, timing)
     flight.stack.flush()
@@ -134,10 +167,16 @@ def _robustness(spec: CampaignSpec, flight) -> tuple[list[tuple[str, float]], bo
                     (f"p{i}.passed", float(r.passed))]
     names, _, _ = robustness.theta_bounds(spec.vehicle)
     metrics += _common(flight, controller, starts[0], names)
-    return metrics, all(r.passed for r in results), tuple(m.name for m in moves)
+    parts = robustness.move_errors(truth, starts, moves, timing)
+    t = np.concatenate([t_move + i * timing.move_s for i, (t_move, _, _) in enumerate(parts)])
+    e_pos = np.concatenate([p[1] for p in parts])
+    e_ang = np.concatenate([p[2] for p in parts])
+    series = error_series(t, e_pos, e_ang, len(moves) * timing.move_s, 1.0 / spec.rate_hz)
+    failed = [m.name for m, r in zip(moves, results) if not r.passed]
+    return metrics, ("failed: " + ", ".join(failed)) if failed else "", tuple(m.name for m in moves), series
 
 
-def _streamed(spec: CampaignSpec, flight, folder: Path) -> tuple[list[tuple[str, float]], bool, tuple[str, ...]]:
+def _streamed(spec: CampaignSpec, flight, folder: Path) -> Outcome:
     scenario = spec.build_scenario()
     csv_path = folder / f"scenario-{scenario.name}.csv"
     result = scenarios.run(flight.gcs, scenario, depth_m=spec.settings.depth_m, csv_path=str(csv_path))
@@ -167,6 +206,10 @@ def _streamed(spec: CampaignSpec, flight, folder: Path) -> tuple[list[tuple[str,
     metrics += _common(flight, controller, t0, names)
     limit_p = spec.settings.max_rms_position_m or scenario.position_tolerance_m
     limit_a = spec.settings.max_rms_attitude_deg or scenario.attitude_tolerance_deg
-    passed = (result.completed and result.rms_position_error_m <= limit_p
-              and result.rms_attitude_error_deg <= limit_a)
-    return metrics, passed, phases
+    failure = "; ".join(
+        ([] if result.completed else [result.reason or "did not complete"])
+        + ([] if result.rms_position_error_m <= limit_p else
+           [f"RMS position error {result.rms_position_error_m:.3g} m > {limit_p:g} m"])
+        + ([] if result.rms_attitude_error_deg <= limit_a else
+           [f"RMS attitude error {result.rms_attitude_error_deg:.3g} deg > {limit_a:g} deg"]))
+    return metrics, failure, phases, error_series(t, e_pos, e_ang, scenario.duration_s, 1.0 / scenario.rate_hz)
