@@ -35,7 +35,9 @@ from uuv_autopilot.vehicles import load_vehicle
 pytestmark = pytest.mark.slow
 
 PLANT_ARGS = ("--current", "0.1", "0.05", "0", "--model-error", "0.2", "--seed", "5")
-PARAMS = (("UUV_TGT_TIMEOUT", 60.0),)
+# the GCS failsafe is off in both: the stack's ground station beats on the wall clock and the in-process one
+# on the stepped clock, so which of them misses FS_GCS_TIMEOUT depends on how fast the host runs the ticks
+PARAMS = (("UUV_TGT_TIMEOUT", 60.0), ("FS_GCS_ENABLE", 0.0))
 TARGET = ((2.0, 0.0, 3.0), math.radians(90.0))
 MOVE_S = 8.0
 DT_S = 0.01
