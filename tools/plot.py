@@ -524,11 +524,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ConfigError, OSError) as ex:
         print(f"error: {ex}", file=sys.stderr)
         return EXIT_FAILED
-    print(report(metrics))
+    return _print_results(report(metrics), written, args.json, metrics)
+
+
+def _print_results(text: str, written, json_path: str | None, metrics) -> int:
+    """The report, the figures written and, with --json, the metrics as JSON."""
+    print(text)
     for path in written:
         print(f"  figure: {path}")
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as f:
+    if json_path:
+        with open(json_path, "w", encoding="utf-8") as f:
             json.dump(asdict(metrics), f, indent=2)
     return EXIT_OK
 
@@ -540,13 +545,7 @@ def _main_nav(args: argparse.Namespace) -> int:
     except (ConfigError, OSError) as ex:
         print(f"error: {ex}", file=sys.stderr)
         return EXIT_FAILED
-    print(nav_report(nav))
-    for path in written:
-        print(f"  figure: {path}")
-    if args.json:
-        with open(args.json, "w", encoding="utf-8") as f:
-            json.dump(asdict(nav), f, indent=2)
-    return EXIT_OK
+    return _print_results(nav_report(nav), written, args.json, nav)
 
 
 if __name__ == "__main__":

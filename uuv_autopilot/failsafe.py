@@ -162,6 +162,10 @@ class FailsafeMonitor:
         self.trigger_counts = {f: 0 for f in Failsafe}
         self.last_triggered: Failsafe | None = None  # the failsafe that triggered last (the status line shows it)
 
+    def _trigger(self, failsafe: Failsafe) -> None:
+        self.trigger_counts[failsafe] += 1
+        self.last_triggered = failsafe
+
     def update(self, i: FailsafeInputs) -> FailsafeDecision:
         s = self.settings
         say: list[Announcement] = []
@@ -176,8 +180,7 @@ class FailsafeMonitor:
         if stale:
             active.add(Failsafe.SIM_STATE)
             if self._state_seen and not self._stale:
-                self.trigger_counts[Failsafe.SIM_STATE] += 1
-                self.last_triggered = Failsafe.SIM_STATE
+                self._trigger(Failsafe.SIM_STATE)
                 say.append(Announcement(Severity.CRITICAL, "Failsafe: sim-link state stale, thrust zero"))
             if i.armed:
                 disarm, disarm_reason = True, "sim-link state stale"
@@ -191,8 +194,7 @@ class FailsafeMonitor:
         lost = frozenset(e for e, alive in enumerate(i.esc_alive) if not alive)
         for e in sorted(lost - self._lost):
             if e in self._ever_alive:
-                self.trigger_counts[Failsafe.ESC] += 1
-                self.last_triggered = Failsafe.ESC
+                self._trigger(Failsafe.ESC)
                 say.append(Announcement(Severity.CRITICAL, f"Failsafe: ESC {e} lost, thruster marked failed"))
         for e in sorted(self._lost - lost):
             if e in self._ever_alive:
@@ -215,8 +217,7 @@ class FailsafeMonitor:
                     say.append(Announcement(Severity.WARNING, f"MYGCS: {s.gcs_sysid}, heartbeat lost"))
                 if not self._gcs_triggered and i.armed:
                     self._gcs_triggered = True
-                    self.trigger_counts[Failsafe.GCS] += 1
-                    self.last_triggered = Failsafe.GCS
+                    self._trigger(Failsafe.GCS)
                     action = s.gcs_action
                     if action is FsGcsAction.DISARM:
                         disarm, disarm_reason = True, disarm_reason or f"MYGCS {s.gcs_sysid} heartbeat lost"
@@ -245,8 +246,7 @@ class FailsafeMonitor:
             pilot_neutral = True
             if i.armed and not self._pilot_triggered:
                 self._pilot_triggered = True
-                self.trigger_counts[Failsafe.PILOT_INPUT] += 1
-                self.last_triggered = Failsafe.PILOT_INPUT
+                self._trigger(Failsafe.PILOT_INPUT)
                 if s.pilot_action is FsPilotAction.DISARM:
                     disarm, disarm_reason = True, disarm_reason or "lost manual control"
                     say.append(Announcement(Severity.CRITICAL, "Failsafe: lost manual control, disarming"))
@@ -269,8 +269,7 @@ class FailsafeMonitor:
         elif not self._target_lost and i.target_moves:
             self._target_lost = True  # until a fresh target: holding stops the motion the trigger looked at
             hold = True
-            self.trigger_counts[Failsafe.TARGET] += 1
-            self.last_triggered = Failsafe.TARGET
+            self._trigger(Failsafe.TARGET)
             say.append(Announcement(Severity.WARNING, "Failsafe: target stream lost, holding"))
         if self._target_lost:
             active.add(Failsafe.TARGET)
@@ -287,8 +286,7 @@ class FailsafeMonitor:
             self._ekf_since_s = None
             self._ekf_bad = over
             if over:
-                self.trigger_counts[Failsafe.EKF] += 1
-                self.last_triggered = Failsafe.EKF
+                self._trigger(Failsafe.EKF)
                 if s.ekf_action is FsEkfAction.DISARM:
                     disarm, disarm_reason = True, disarm_reason or "EKF variance"
                     say.append(Announcement(Severity.CRITICAL, "Failsafe: EKF variance, disarming"))
