@@ -131,6 +131,15 @@ class Gcs:
         self.m.target_system, self.m.target_component = hb.get_srcSystem(), hb.get_srcComponent()
         return hb
 
+    def reconnect(self, timeout_s: float = 20.0):
+        """connect() to a restarted autopilot: what the stopped one left in the socket is dropped and its address
+        forgotten, so neither its last heartbeat nor our next request goes to the dead process."""
+        while self.m.recv_match(blocking=False) is not None:
+            pass
+        self.m.clients.clear()
+        self.m.clients_last_alive.clear()
+        return self.connect(timeout_s)
+
     def command(self, command: int, *params: float, timeout_s: float = 5.0) -> int:
         p = list(params) + [0.0] * (7 - len(params))
         self.m.mav.command_long_send(self.m.target_system, self.m.target_component, command, 0, *p)
@@ -146,15 +155,28 @@ class Gcs:
     def set_mode(self, number: int) -> int:
         return self.command(176, 1, number)
 
+    def _until_answered(self, send, predicate, timeout_s: float = 10.0):
+        """send() once a second until a PARAM_VALUE satisfies predicate, as ground stations retry on UDP."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            send()
+            try:
+                return self.wait("PARAM_VALUE", predicate, min(1.0, max(0.0, deadline - time.monotonic())))
+            except AssertionError:
+                if time.monotonic() >= deadline:
+                    raise
+
     def param_read(self, name: str):
         """PARAM_REQUEST_READ by name; the PARAM_VALUE that answers it."""
-        self.m.mav.param_request_read_send(self.m.target_system, 1, name.encode(), -1)
-        return self.wait("PARAM_VALUE", lambda m: m.param_id == name)
+        return self._until_answered(
+            lambda: self.m.mav.param_request_read_send(self.m.target_system, 1, name.encode(), -1),
+            lambda m: m.param_id == name)
 
     def param_set(self, name: str, value: float, param_type: int):
         """PARAM_SET; the PARAM_VALUE that answers it (the old value when refused)."""
-        self.m.mav.param_set_send(self.m.target_system, 1, name.encode(), value, param_type)
-        return self.wait("PARAM_VALUE", lambda m: m.param_id == name)
+        return self._until_answered(
+            lambda: self.m.mav.param_set_send(self.m.target_system, 1, name.encode(), value, param_type),
+            lambda m: m.param_id == name)
 
     def named(self, name: str, timeout_s: float = 10.0) -> float:
         return self.wait("NAMED_VALUE_FLOAT", lambda m: m.name == name, timeout_s).value

@@ -247,7 +247,7 @@ def test_parameters_list_set_persist_and_survive_a_kill_during_writes(stack_fact
     again = AutopilotProcess(tmp_path, "--sim-port", str(free_udp_port()), "--gcs", f"udpout:127.0.0.1:{s.gcs_port}",
                              "--clock", "lockstep", "--params", str(s.params_path), *s.bus_args(), name="again")
     try:
-        gcs.connect()
+        gcs.reconnect()
         assert gcs.param_read("UUV_LAMBDA").param_value == pytest.approx(2.5)
         # hammer writes and kill -9 in the middle: the file is the old or the new one, never corrupt
         for k in range(60):
@@ -259,7 +259,7 @@ def test_parameters_list_set_persist_and_survive_a_kill_during_writes(stack_fact
     third = AutopilotProcess(tmp_path, "--sim-port", str(free_udp_port()), "--gcs", f"udpout:127.0.0.1:{s.gcs_port}",
                              "--clock", "lockstep", "--params", str(s.params_path), *s.bus_args(), name="third")
     try:
-        gcs.connect()
+        gcs.reconnect()
         speed = gcs.param_read("WPNAV_SPEED").param_value
         assert speed == 100.0 or 50.0 <= speed <= 109.0
     finally:
