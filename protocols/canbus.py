@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import can
 
 from protocols.dronecan_frames import CanFrame
+from protocols.dronecan_mcast import bus_number
 from protocols.errors import ConfigError, LinkError
 
 MULTICAST_GROUP = "ff11:7079:7468:6f6e:6465:6d6f:6d63:6173"
@@ -42,7 +43,9 @@ VIRTUAL_CHANNEL = "uuv-can"
 DEFAULT_BITRATE = 1_000_000
 SYS_CLASS_NET = "/sys/class/net"
 
-_DEFAULT_CHANNELS = {"socketcan": VCAN_CHANNEL, "udp_multicast": MULTICAST_GROUP, "virtual": VIRTUAL_CHANNEL}
+_DEFAULT_CHANNELS = {"socketcan": VCAN_CHANNEL, "udp_multicast": MULTICAST_GROUP, "virtual": VIRTUAL_CHANNEL,
+                     "dronecan_mcast": "0"}
+_PORTED = ("udp_multicast", "dronecan_mcast")
 _OWN_KEYS = {"interface", "channel", "bitrate", "port", "bustype"}
 
 log = logging.getLogger(__name__)
@@ -73,7 +76,12 @@ class BusConfig:
         if self.bitrate <= 0:
             raise ConfigError(f"CAN bitrate must be > 0 bit/s, got {self.bitrate!r} ({self.origin})")
         if self.port is not None and not 0 < self.port < 65536:
-            raise ConfigError(f"udp_multicast port must be 1..65535, got {self.port!r} ({self.origin})")
+            raise ConfigError(f"{self.interface} port must be 1..65535, got {self.port!r} ({self.origin})")
+        if self.interface == "dronecan_mcast":
+            try:
+                bus_number(self.channel)
+            except ValueError as ex:
+                raise ConfigError(f"{ex} ({self.origin})") from None
         if self.interface == "udp_multicast":
             _check_multicast_group(self.channel, self.origin)
             hop = dict(self.options).get("hop_limit", MULTICAST_HOP_LIMIT)
@@ -92,8 +100,8 @@ class BusConfig:
         kwargs.update(interface=self.interface, channel=self.channel, bitrate=self.bitrate)
         if self.interface == "udp_multicast":
             kwargs["hop_limit"] = MULTICAST_HOP_LIMIT
-            if self.port is not None:
-                kwargs["port"] = self.port
+        if self.interface in _PORTED and self.port is not None:
+            kwargs["port"] = self.port
         return kwargs
 
 
@@ -133,17 +141,22 @@ def resolve_bus_configs(
     bitrate: int | None = None,
     port: int | None = None,
     log_path: str | None = None,
+    mcast_address: str | None = None,
     have_vcan: bool | None = None,
 ) -> tuple[BusConfig, ...]:
     """The bus configurations to try, in order (see the module docstring).
 
+    ``mcast_address`` is where a dronecan_mcast bus joins and sends (its ``interface_address``).
     ``have_vcan`` overrides the check for /sys/class/net/vcan0 (for tests).
     """
+    if mcast_address is not None and interface != "dronecan_mcast":
+        raise ConfigError(f"--can-mcast-address {mcast_address} applies to --can-interface dronecan_mcast only")
     if interface is not None:
         chosen = channel if channel is not None else _DEFAULT_CHANNELS.get(interface)
         if chosen is None:
             raise ConfigError(f"--can-interface {interface} needs --can-channel (no default channel for it)")
-        return (BusConfig(interface, chosen, bitrate or DEFAULT_BITRATE, port, log_path, "flags"),)
+        options = () if mcast_address is None else (("interface_address", mcast_address),)
+        return (BusConfig(interface, chosen, bitrate or DEFAULT_BITRATE, port, log_path, "flags", options),)
     pc = _python_can_config()
     if pc is not None:
         pc_interface = str(pc["interface"])
@@ -170,10 +183,17 @@ def resolve_bus_configs(
 def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the CAN bus flags to a command-line parser."""
     group = parser.add_argument_group("CAN bus (python-can; default socketcan vcan0, else udp_multicast)")
-    group.add_argument("--can-interface", help="python-can interface: socketcan, udp_multicast, virtual, ...")
-    group.add_argument("--can-channel", help="channel: vcan0, can0, an ff11:: multicast group, ...")
+    group.add_argument("--can-interface",
+                       help="python-can interface: socketcan, udp_multicast, dronecan_mcast, virtual, ...")
+    group.add_argument("--can-channel",
+                       help="channel: vcan0, can0, an ff11:: multicast group, a dronecan_mcast bus number, ...")
     group.add_argument("--can-bitrate", type=int, help=f"bit/s (default {DEFAULT_BITRATE})")
-    group.add_argument("--can-port", type=int, help="udp_multicast UDP port (default python-can's 43113)")
+    group.add_argument("--can-port", type=int,
+                       help="udp_multicast UDP port (default python-can's 43113); dronecan_mcast port (default 57732, "
+                            "the one DroneCAN tools use)")
+    group.add_argument("--can-mcast-address", metavar="IPV4",
+                       help="dronecan_mcast: the interface address to join and send on (default 127.0.0.1, nothing "
+                            "leaves the host; 0.0.0.0 joins where ArduPilot SITL and pydronecan do, see README)")
     group.add_argument("--can-log", metavar="FILE", help="record the bus; FILE.log is candump -L format")
 
 
@@ -184,6 +204,7 @@ def bus_configs_from_args(args: argparse.Namespace, *, have_vcan: bool | None = 
         bitrate=args.can_bitrate,
         port=args.can_port,
         log_path=args.can_log,
+        mcast_address=args.can_mcast_address,
         have_vcan=have_vcan,
     )
 

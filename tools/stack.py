@@ -66,6 +66,7 @@ from pathlib import Path
 
 from protocols.ardusub import Sensor
 from protocols.canbus import MULTICAST_GROUP, VCAN_CHANNEL, vcan_present
+from protocols.dronecan_mcast import bus_number
 from protocols.errors import ConfigError, UuvError
 from protocols.home import DEFAULT_HOME, HomeLocation
 from uuv_autopilot.gnc.attitude import to_euler
@@ -108,7 +109,8 @@ class BusChoice:
 
     @classmethod
     def parse(cls, text: str = "auto", *, port: int | None = None) -> BusChoice:
-        """auto | vcan0 | udp_multicast | udp_multicast:GROUP | socketcan:CHANNEL | INTERFACE:CHANNEL.
+        """auto | vcan0 | udp_multicast | udp_multicast:GROUP | dronecan_mcast[:BUS] | socketcan:CHANNEL
+        | INTERFACE:CHANNEL.
 
         auto is socketcan on vcan0 when /sys/class/net/vcan0 exists, else
         udp_multicast on the interface-local group. A udp_multicast bus without
@@ -121,6 +123,8 @@ class BusChoice:
             choice = cls("socketcan", t)
         elif t == "udp_multicast":
             choice = cls("udp_multicast", MULTICAST_GROUP)
+        elif t == "dronecan_mcast":
+            choice = cls("dronecan_mcast", "0")
         elif ":" in t:
             interface, _, channel = t.partition(":")
             if not channel:
@@ -128,12 +132,19 @@ class BusChoice:
             choice = cls(interface, channel)
         else:
             raise ConfigError(
-                f"--bus {text}: expected auto, vcan0, udp_multicast, socketcan:CHANNEL or INTERFACE:CHANNEL"
+                f"--bus {text}: expected auto, vcan0, udp_multicast, dronecan_mcast[:BUS], socketcan:CHANNEL or "
+                "INTERFACE:CHANNEL"
             )
         if choice.interface == "udp_multicast":
             return replace(choice, port=port if port is not None else free_multicast_port())
+        if choice.interface == "dronecan_mcast":
+            try:
+                bus_number(choice.channel)
+            except ValueError as ex:
+                raise ConfigError(f"--bus {text}: {ex}") from None
+            return replace(choice, port=port)
         if port is not None:
-            raise ConfigError(f"--can-port applies to udp_multicast only, not to {choice.interface}")
+            raise ConfigError(f"--can-port applies to udp_multicast and dronecan_mcast only, not to {choice.interface}")
         return choice
 
     def flags(self) -> list[str]:

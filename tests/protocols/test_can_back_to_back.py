@@ -1,5 +1,5 @@
 """Back-to-back CAN suite, one set of tests run on every bus: python-can ``virtual``
-(both ends in this process) and ``udp_multicast`` (ESC nodes in a child process).
+(both ends in this process), ``udp_multicast`` and our ``dronecan_mcast`` (ESC nodes in a child process).
 
 The autopilot end (CanLink) runs here on wall-clock time; the ESC end is either
 stepped in-process or runs tests/protocols/can_esc_script.py.
@@ -62,13 +62,13 @@ class InProcessEscs:
 
 
 class ChildProcessEscs:
-    """can_esc_script.py in a child process on udp_multicast; killed in close()."""
+    """can_esc_script.py in a child process on the bus of config; killed in close()."""
 
-    def __init__(self, port: int, log_path: str) -> None:
+    def __init__(self, config: BusConfig, log_path: str) -> None:
         self.log_path = log_path
         cmd = [
-            sys.executable, str(HERE / "can_esc_script.py"),
-            "--can-interface", "udp_multicast", "--can-port", str(port), "--can-log", log_path,
+            sys.executable, str(HERE / "can_esc_script.py"), "--can-interface", config.interface,
+            "--can-channel", config.channel, "--can-port", str(config.port), "--can-log", log_path,
             "--esc-count", str(ESC_COUNT), "--duration", "30",
         ]
         env = dict(os.environ, PYTHONPATH=str(REPO))
@@ -96,7 +96,7 @@ class ChildProcessEscs:
             self.proc.wait(timeout=10.0)
 
 
-@pytest.fixture(params=["virtual", "udp_multicast"])
+@pytest.fixture(params=["virtual", "udp_multicast", "dronecan_mcast"])
 def buses(request, tmp_path):
     """(autopilot bus, tool bus, ESC end) on one bus of the parametrised kind."""
     opened = []
@@ -112,9 +112,10 @@ def buses(request, tmp_path):
             tool.shutdown()
         else:
             port = random.randint(20000, 60000)
-            config = BusConfig("udp_multicast", canbus.MULTICAST_GROUP, port=port)
+            channel = canbus.MULTICAST_GROUP if request.param == "udp_multicast" else str(random.randrange(100, 256))
+            config = BusConfig(request.param, channel, port=port)
             opened = [open_bus(config), open_bus(config)]
-            escs = ChildProcessEscs(port, str(tmp_path / "esc.log"))
+            escs = ChildProcessEscs(config, str(tmp_path / "esc.log"))
             yield opened[0].bus, opened[1].bus, escs
     finally:
         if escs is not None:
