@@ -8,10 +8,11 @@ Which bus, in order of precedence:
    ``CAN_CONFIG`` environment variables and ``~/.canrc``-style files
    (``can.util.load_config``);
 3. the default: ``socketcan`` on ``vcan0`` when ``/sys/class/net/vcan0`` exists,
-   falling back to ``udp_multicast`` on the interface-local IPv6 group
-   ``ff11:7079:7468:6f6e:6465:6d6f:6d63:6173`` with ``hop_limit=0``.
+   falling back to ``dronecan_mcast`` bus 0 (protocols.dronecan_mcast: the bus ArduPilot
+   SITL, pydronecan and the DroneCAN GUI Tool call ``mcast:0``), on loopback with TTL 0.
 
-``udp_multicast`` is only accepted on an interface-local (scope 1) IPv6 group with
+python-can's own ``udp_multicast`` stays available as a private bus of our processes
+(``--can-port`` picks it apart from other stacks); it is only accepted on an interface-local (scope 1) IPv6 group with
 hop limit 0, so no frame and no MLD report ever leaves this host; site-scope (ff15,
 python-can's default) and IPv4 groups are refused with a ConfigError.
 
@@ -155,8 +156,9 @@ def resolve_bus_configs(
         chosen = channel if channel is not None else _DEFAULT_CHANNELS.get(interface)
         if chosen is None:
             raise ConfigError(f"--can-interface {interface} needs --can-channel (no default channel for it)")
-        options = () if mcast_address is None else (("interface_address", mcast_address),)
-        return (BusConfig(interface, chosen, bitrate or DEFAULT_BITRATE, port, log_path, "flags", options),)
+        flagged: tuple[tuple[str, object], ...] = () if mcast_address is None else (
+            ("interface_address", mcast_address),)
+        return (BusConfig(interface, chosen, bitrate or DEFAULT_BITRATE, port, log_path, "flags", flagged),)
     pc = _python_can_config()
     if pc is not None:
         pc_interface = str(pc["interface"])
@@ -174,7 +176,7 @@ def resolve_bus_configs(
     if channel is not None:
         raise ConfigError("--can-channel was given without --can-interface and python-can config names no interface")
     rate = bitrate or DEFAULT_BITRATE
-    multicast = BusConfig("udp_multicast", MULTICAST_GROUP, rate, port, log_path, "default")
+    multicast = BusConfig("dronecan_mcast", "0", rate, port, log_path, "default")
     if have_vcan if have_vcan is not None else vcan_present():
         return (BusConfig("socketcan", VCAN_CHANNEL, rate, None, log_path, "default: vcan0 exists"), multicast)
     return (multicast,)
@@ -182,7 +184,7 @@ def resolve_bus_configs(
 
 def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the CAN bus flags to a command-line parser."""
-    group = parser.add_argument_group("CAN bus (python-can; default socketcan vcan0, else udp_multicast)")
+    group = parser.add_argument_group("CAN bus (python-can; default socketcan vcan0, else dronecan_mcast bus 0)")
     group.add_argument("--can-interface",
                        help="python-can interface: socketcan, udp_multicast, dronecan_mcast, virtual, ...")
     group.add_argument("--can-channel",

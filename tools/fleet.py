@@ -109,7 +109,8 @@ def taken_buses(buses: Sequence[tuple[int, BusChoice]], listen_s: float = BUS_LI
             if heard[k]:
                 nodes = ", ".join("an 11-bit frame" if n < 0 else f"node {n}" for n in sorted(heard[k]))
                 out.append(f"vehicle {k}'s CAN bus {bus.describe()} already carries traffic ({nodes}): another "
-                           f"uuv-sim -I {k}, or a uuv-autopilot on it? choose other instances with -I")
+                           f"uuv-sim -I {k}, or a uuv-autopilot on it? choose other instances with -I, or "
+                           "--bus udp_multicast for a private bus")
         return out
     finally:
         for _, _, ob in opened:

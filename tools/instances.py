@@ -137,12 +137,15 @@ class InstancePlan:
         return k + 1 if self.auto_sysid else None
 
     def bus(self, k: int) -> BusChoice:
-        """Instance k's own CAN bus: vcan<k>, or udp_multicast on port 43113 + 10*k; a bus given explicitly as is."""
+        """Instance k's own CAN bus: vcan<k>, else dronecan_mcast bus k, or udp_multicast on port 43113 + 10*k;
+        a bus given explicitly as is."""
         text = self.bus_text.strip()
         if text == "auto":
-            text = "vcan" if vcan_present(f"vcan{k}") else "udp_multicast"
+            text = "vcan" if vcan_present(f"vcan{k}") else "dronecan_mcast"
         if text == "vcan":
             return BusChoice("socketcan", f"vcan{k}")
+        if text == "dronecan_mcast":
+            return BusChoice.parse(f"dronecan_mcast:{k}", port=self.can_port)
         choice = BusChoice.parse(text, port=self.can_port)
         if choice.interface == "udp_multicast" and self.can_port is None:
             return replace(choice, port=CAN_BASE_PORT + PORT_STEP * k)
@@ -209,6 +212,7 @@ def _refuse_shared(args: argparse.Namespace, plan: InstancePlan) -> None:
         if given:
             raise ConfigError(f"{what} with --count {n}: {why}")
     text = args.bus.strip()
-    if text not in ("auto", "vcan") and BusChoice.parse(text).interface != "udp_multicast":
+    if text not in ("auto", "vcan", "dronecan_mcast") and BusChoice.parse(text).interface != "udp_multicast":
         raise ConfigError(f"--bus {text} with --count {n}: every vehicle needs a bus of its own; --bus vcan gives "
-                          f"instance K vcan<K>, --bus udp_multicast port {CAN_BASE_PORT} + 10*K")
+                          f"instance K vcan<K>, --bus dronecan_mcast bus K, --bus udp_multicast port "
+                          f"{CAN_BASE_PORT} + 10*K")

@@ -1,7 +1,7 @@
 """uuv-sim: the whole stack in one command (uuv-plant + uuv-autopilot, see tools.stack).
 
 Starts the plant and the autopilot on one CAN bus (vcan0 when it exists, else
-udp_multicast on the interface-local IPv6 group) with the sim link between
+the DroneCAN multicast bus 0 on loopback, see protocols.dronecan_mcast) with the sim link between
 them, waits until the autopilot reports itself healthy over MAVLink, prints
 where a ground station connects, then streams a one-line status about once a
 second until Ctrl-C, --duration, the end of --scenario, or one of the two
@@ -101,10 +101,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--vehicle", default=None,
                    help="shipped vehicle name or .toml path (default bluerov2_heavy; paper for --scenario paper)")
     p.add_argument("--bus", default="auto",
-                   help="auto (vcan0 if present, else udp_multicast), vcan0, udp_multicast, socketcan:CHANNEL or "
-                   "INTERFACE:CHANNEL (default auto); with -I/--count, auto and vcan mean vcan<K> for instance K")
+                   help="auto (vcan0 if present, else dronecan_mcast bus 0, which DroneCAN tools see as mcast:0), "
+                   "vcan0, dronecan_mcast[:BUS], udp_multicast (a private bus), socketcan:CHANNEL or "
+                   "INTERFACE:CHANNEL (default auto); with -I/--count, auto means vcan<K> or dronecan_mcast bus K "
+                   "for instance K")
     p.add_argument("--can-port", type=int, metavar="PORT",
-                   help="udp_multicast UDP port (default: a free one, so stacks never share a bus)")
+                   help="udp_multicast UDP port (default: a free one, so stacks never share a bus); dronecan_mcast "
+                   "port (default 57732, the DroneCAN tools' one)")
     p.add_argument("--clock", choices=("realtime", "lockstep"), default="realtime",
                    help="realtime, or lockstep (as fast as the processes go, repeatable); default realtime")
     p.add_argument("--speed", type=float, metavar="FACTOR",
@@ -215,7 +218,7 @@ def check_bus(bus: BusChoice) -> None:
     if bus.interface == "socketcan" and not vcan_present(bus.channel):
         hint = f" (sudo tools/vcan_setup.sh {bus.channel} makes it)" if bus.channel.startswith("vcan") else ""
         raise ConfigError(f"--bus: this host has no CAN interface {bus.channel}{hint}; "
-                          "--bus udp_multicast needs none")
+                          "--bus dronecan_mcast needs none")
 
 
 def config_from_args(args: argparse.Namespace, plan: InstancePlan | None = None) -> StackConfig:
@@ -515,10 +518,12 @@ def run(args: argparse.Namespace) -> int:
 
         return fleet.run(args, plan, config, check_bus)
     if plan is not None:
+        config = plan.config(config, plan.first, args.gcs_port)
+    if config.bus is not None and config.bus.interface != "udp_multicast":
         from tools.fleet import taken_buses
 
-        config = plan.config(config, plan.first, args.gcs_port)
-        taken = taken_buses([(plan.first, plan.bus(plan.first))])
+        # vcan and DroneCAN multicast buses are the host's, not the stack's: another stack on one would fly ours
+        taken = taken_buses([(plan.first if plan is not None else 0, config.bus)])
         if taken:
             raise StackError(taken[0])
     scenario = None

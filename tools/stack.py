@@ -113,12 +113,13 @@ class BusChoice:
         | INTERFACE:CHANNEL.
 
         auto is socketcan on vcan0 when /sys/class/net/vcan0 exists, else
-        udp_multicast on the interface-local group. A udp_multicast bus without
-        a port gets a free one, so that two stacks never share a bus by accident.
+        dronecan_mcast bus 0, where DroneCAN tools (mcast:0) see the stack. A
+        udp_multicast bus without a port gets a free one: a private bus, so that
+        two stacks never share it by accident.
         """
         t = text.strip()
         if t == "auto":
-            t = VCAN_CHANNEL if vcan_present() else "udp_multicast"
+            t = VCAN_CHANNEL if vcan_present() else "dronecan_mcast"
         if t == VCAN_CHANNEL or (t.startswith("vcan") and t[4:].isdigit()) or (t.startswith("can") and t[3:].isdigit()):
             choice = cls("socketcan", t)
         elif t == "udp_multicast":

@@ -373,7 +373,7 @@ def test_a_second_uuv_sim_of_the_same_instance_is_refused_naming_the_nodes_on_it
                    "--gcs-port", str(free_udp_port()))
     try:
         first.read_until(lambda ln: ln == "uuv-sim: Ctrl-C stops both processes", READY_TIMEOUT_S)
-        assert any(f"port {CAN_BASE_PORT + 10 * k}, sim link" in ln for ln in first.out), first.out
+        assert any(f"dronecan_mcast {k}, sim link" in ln for ln in first.out), first.out
         assert (first.log_dir / f"vehicle-{k}" / "truth.csv").exists()
         second = SimRun(tmp_path / "second", "-I", str(k), "--gcs-port", str(free_udp_port()))
         try:
@@ -381,8 +381,8 @@ def test_a_second_uuv_sim_of_the_same_instance_is_refused_naming_the_nodes_on_it
         finally:
             second.kill_all()
         said = "\n".join(second.err)
-        assert (f"vehicle {k}'s CAN bus udp_multicast {MULTICAST_GROUP} port {CAN_BASE_PORT + 10 * k} already "
-                "carries traffic (node 10, node 20, node 21") in said, said
+        assert (f"vehicle {k}'s CAN bus dronecan_mcast {k} already carries traffic (node 10, node 20, node 21"
+                in said), said
         assert not (tmp_path / "second").exists()  # refused before anything started
         first.proc.send_signal(signal.SIGINT)
         assert first.finish() == 0

@@ -273,7 +273,7 @@ def test_uuv_sim_serves_the_users_gcs_port_streams_status_and_stops_both_on_ctrl
     from tools.stack import free_udp_port
 
     port = free_udp_port()
-    sim = SimProcess(tmp_path, "--clock", "lockstep", "--gcs-port", str(port), "--bus", "udp_multicast")
+    sim = SimProcess(tmp_path, "--clock", "lockstep", "--gcs-port", str(port))  # uuv-sim's default bus
     pids = {}
     try:
         with GcsClient(f"udpin:127.0.0.1:{port}") as gcs:

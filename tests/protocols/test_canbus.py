@@ -28,17 +28,21 @@ def udp_port() -> int:
     return random.randint(20000, 60000)
 
 
-def test_default_without_vcan_is_interface_local_multicast_with_hop_limit_zero():
+def test_default_without_vcan_is_the_dronecan_multicast_bus_zero():
     (config,) = resolve_bus_configs(have_vcan=False)
-    assert (config.interface, config.channel, config.origin) == ("udp_multicast", canbus.MULTICAST_GROUP, "default")
-    kwargs = config.bus_kwargs()
-    assert kwargs["hop_limit"] == 0 and kwargs["bitrate"] == 1_000_000
+    assert (config.interface, config.channel, config.origin) == ("dronecan_mcast", "0", "default")
+    assert config.bus_kwargs()["bitrate"] == 1_000_000
+
+
+def test_udp_multicast_is_kept_to_this_host_with_hop_limit_zero():
+    (config,) = resolve_bus_configs(interface="udp_multicast")
+    assert config.channel == canbus.MULTICAST_GROUP and config.bus_kwargs()["hop_limit"] == 0
 
 
 def test_default_with_vcan_tries_socketcan_first_then_multicast():
     first, second = resolve_bus_configs(have_vcan=True)
     assert (first.interface, first.channel) == ("socketcan", "vcan0")
-    assert second.interface == "udp_multicast"
+    assert second.interface == "dronecan_mcast"
 
 
 def test_flags_win_over_python_can_config(monkeypatch):

@@ -41,8 +41,15 @@ def flag(argv: list[str], name: str) -> str | None:
     return argv[argv.index(name) + 1] if name in argv else None
 
 
-def test_instance_k_owns_the_can_port_shifted_by_ten_k_and_both_processes_use_it(tmp_path):
+def test_instance_k_owns_dronecan_multicast_bus_k_and_both_processes_use_it(tmp_path):
     for k, s in zip(range(3, 6), stacks(tmp_path, "-I", "3", "--count", "3")):
+        assert s.config.bus == BusChoice("dronecan_mcast", str(k))
+        assert flag(s.plant_argv(1), "--can-channel") == flag(s.autopilot_argv(), "--can-channel") == str(k)
+        assert flag(s.plant_argv(1), "--can-interface") == "dronecan_mcast"
+
+
+def test_instance_k_owns_the_udp_multicast_port_shifted_by_ten_k_and_both_processes_use_it(tmp_path):
+    for k, s in zip(range(3, 6), stacks(tmp_path, "-I", "3", "--count", "3", "--bus", "udp_multicast")):
         assert s.config.bus == BusChoice("udp_multicast", MULTICAST_GROUP, CAN_BASE_PORT + 10 * k)
         assert flag(s.plant_argv(1), "--can-port") == flag(s.autopilot_argv(), "--can-port") == str(43113 + 10 * k)
 
@@ -60,8 +67,8 @@ def test_auto_and_vcan_buses_give_instance_k_its_own_vcan_k(tmp_path, monkeypatc
     monkeypatch.setattr(sim, "vcan_present", present)
     assert [s.config.bus for s in stacks(tmp_path, "--count", "2")] == [
         BusChoice("socketcan", "vcan0"), BusChoice("socketcan", "vcan1")]
-    # where vcan<K> is missing, auto falls back to instance K's udp_multicast port
-    assert stacks(tmp_path, "-I", "2")[0].config.bus.port == CAN_BASE_PORT + 20
+    # where vcan<K> is missing, auto falls back to DroneCAN multicast bus K
+    assert stacks(tmp_path, "-I", "2")[0].config.bus == BusChoice("dronecan_mcast", "2")
     assert [s.config.bus.channel for s in stacks(tmp_path, "-I", "5", "--count", "2", "--bus", "vcan")] == [
         "vcan5", "vcan6"]
 

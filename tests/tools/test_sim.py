@@ -40,11 +40,11 @@ def test_udp_multicast_without_a_port_gets_a_free_one_of_its_own():
     assert a.flags()[-2:] == ["--can-port", str(a.port)]
 
 
-def test_auto_bus_is_vcan0_when_present_else_udp_multicast(monkeypatch):
+def test_auto_bus_is_vcan0_when_present_else_dronecan_multicast_bus_zero(monkeypatch):
     import tools.stack as stack
 
     monkeypatch.setattr(stack, "vcan_present", lambda: False)
-    assert BusChoice.parse("auto").interface == "udp_multicast"
+    assert BusChoice.parse("auto") == BusChoice("dronecan_mcast", "0")
     monkeypatch.setattr(stack, "vcan_present", lambda: True)
     assert BusChoice.parse("auto") == BusChoice("socketcan", "vcan0")
 
@@ -56,8 +56,15 @@ def test_bad_bus_names_say_what_is_accepted(text):
 
 
 def test_a_can_port_is_refused_for_socketcan():
-    with pytest.raises(ConfigError, match="udp_multicast only"):
+    with pytest.raises(ConfigError, match="applies to udp_multicast and dronecan_mcast only, not to socketcan"):
         BusChoice.parse("vcan0", port=45000)
+
+
+def test_dronecan_multicast_buses_are_named_by_number_and_keep_a_given_port():
+    assert BusChoice.parse("dronecan_mcast:3", port=45000) == BusChoice("dronecan_mcast", "3", 45000)
+    assert BusChoice.parse("dronecan_mcast").flags() == ["--can-interface", "dronecan_mcast", "--can-channel", "0"]
+    with pytest.raises(ConfigError, match="bus number 0..255"):
+        BusChoice.parse("dronecan_mcast:can0")
 
 
 @pytest.mark.parametrize("rate, physics",
