@@ -20,6 +20,8 @@ rules). Two clocks:
   up), so a ground station whose telemetry comes on the wall clock keeps up.
 
 ESC timing (Status, NodeStatus, command timeout) runs on simulation time.
+``--ardupilot-json [PORT]`` replaces all of this (sim link, CAN bus, ESC nodes, sensors) by ArduPilot SITL's
+JSON physics interface on UDP PORT (default 9002): sitl.json_backend, whose docstring says what it serves.
 Exit status: 0 after --duration or on SIGINT/SIGTERM, 2 for a bad setting or
 vehicle file, 1 when a link (UDP, CAN) fails.
 """
@@ -42,6 +44,7 @@ from datetime import datetime
 
 import can
 
+from protocols.ardupilot_json import DEFAULT_PORT as ARDUPILOT_JSON_PORT
 from protocols.canbus import add_bus_arguments, bus_configs_from_args, open_bus
 from protocols.dronecan import ESC_COMMAND_TIMEOUT_S, ESC_STATUS_RATE_HZ
 from protocols.errors import ConfigError, UuvError
@@ -50,6 +53,7 @@ from protocols.simlink import DEFAULT_SIM_HOST, DEFAULT_SIM_PORT, OdometryEncode
 from sitl.bus_tap import BusTap, FrameDropFilter
 from sitl.clock import LockstepGate, LockstepPhase, RealTimeClock
 from sitl.esc_node import EscNodes, ThrusterState
+from sitl.json_backend import JsonPhysics, JsonServer
 from sitl.physics import (
     Failure,
     NoiseSigmas,
@@ -347,6 +351,16 @@ def _positive(text: str) -> float:
     return x
 
 
+def _port(text: str) -> int:
+    try:
+        x = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a UDP port number") from None
+    if not 1 <= x <= 65535:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a UDP port 1..65535")
+    return x
+
+
 def _fraction(text: str) -> float:
     try:
         x = float(text)
@@ -404,6 +418,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--vehicle", default="bluerov2_heavy",
                    help="shipped vehicle name or a .toml path (default %(default)s; the names are below)")
     p.add_argument("--physics-rate", type=_positive, default=400.0, metavar="HZ", help="physics rate (default 400)")
+    p.add_argument("--ardupilot-json", type=_port, nargs="?", const=ARDUPILOT_JSON_PORT, metavar="PORT",
+                   help=f"serve ArduPilot SITL's JSON physics interface on UDP PORT (default {ARDUPILOT_JSON_PORT}) "
+                   "instead of the sim link and CAN bus: sim_vehicle.py -v ArduSub --model JSON:127.0.0.1; the "
+                   "vehicle must have ArduSub's vectored_6dof layout (sitl.json_backend)")
+    p.add_argument("--ardupilot-json-host", default="127.0.0.1", metavar="HOST",
+                   help="address the --ardupilot-json socket listens on (default %(default)s)")
     p.add_argument("--odometry-rate", type=_positive, default=100.0, metavar="HZ",
                    help="ODOMETRY (sim-link) rate, divides the physics rate (default 100); "
                    "in lockstep also the control rate")
@@ -619,11 +639,63 @@ def plant_runner(vehicle, setup: PlantSetup, bus: can.BusABC, sender, *, steps_p
     )
 
 
+def _truth_writer(args, argv: Sequence[str], vehicle, log_path: str) -> TruthLogWriter:
+    try:
+        return TruthLogWriter(
+            log_path,
+            TruthLogHeader(
+                vehicle=vehicle.name, thrusters=tuple(t.name for t in vehicle.thrusters),
+                esc_indices=tuple(t.esc_index for t in vehicle.thrusters), physics_rate_hz=args.physics_rate,
+                odometry_rate_hz=args.odometry_rate, clock="ardupilot-json" if args.ardupilot_json else args.clock,
+                seed=args.seed, model_error=args.model_error, command=shlex.join(["uuv-plant", *argv]),
+            ),
+            min_period_s=1.0 / args.log_rate if args.log_rate else 0.0,
+            max_bytes=None if args.log_max_mb is None else int(args.log_max_mb * 1e6),
+        )
+    except OSError as ex:
+        raise ConfigError(f"cannot write the truth log {log_path}: {ex.strerror or ex}") from ex
+
+
+def run_ardupilot_json(args: argparse.Namespace, argv: Sequence[str], vehicle) -> int:
+    """--ardupilot-json: the plant behind ArduPilot SITL's JSON interface (sitl.json_backend)."""
+    for flag, given in (("--state-noise", args.state_noise), ("--can-drop", args.can_drop),
+                        ("--sensor-fault", args.sensor_fault), ("--max-speed", args.max_speed)):
+        if given:
+            raise ConfigError(f"{flag} does not apply to --ardupilot-json (SITL simulates its own sensors and links)")
+    setup = plant_setup(args, vehicle)
+    log_path = _log_path(args)
+    truth = _truth_writer(args, argv, vehicle, log_path) if log_path is not None else None
+    server = None
+    try:
+        physics = JsonPhysics(vehicle, setup, truth=truth)
+        server = JsonServer(physics, args.ardupilot_json, args.ardupilot_json_host)
+
+        def stop(signum, frame):
+            server.stop_requested = True
+
+        signal.signal(signal.SIGTERM, stop)
+        signal.signal(signal.SIGINT, stop)
+        log.info("vehicle %s (%d thrusters) as ArduSub's vectored_6dof, physics up to %g Hz, seed %d%s%s",
+                 vehicle.name, len(vehicle.thrusters), args.physics_rate, args.seed,
+                 "" if args.floor_depth is None else f", floor at {args.floor_depth:g} m (rng_1)",
+                 f", log {log_path}" if log_path else "")
+        server.run(args.duration)
+        log.info("stopped: %s", server.describe())
+    finally:
+        if server is not None:
+            server.close()
+        if truth is not None:
+            truth.close()
+    return 0
+
+
 def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     home = args.home
     # the sensor site is home, as the autopilot's: GPS fixes and its global origin share one local frame
     vehicle = located(load_vehicle(args.vehicle), latitude_deg=home.lat_deg, longitude_deg=home.lon_deg,
                       altitude_m=home.alt_m)
+    if args.ardupilot_json is not None:
+        return run_ardupilot_json(args, argv, vehicle)
     ratio = args.physics_rate / args.odometry_rate
     n = round(ratio)
     if n < 1 or abs(ratio - n) > 1e-9:
@@ -649,20 +721,7 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
     try:
         opened = open_bus(bus_configs_from_args(args))
         if log_path is not None:
-            try:
-                truth = TruthLogWriter(
-                    log_path,
-                    TruthLogHeader(
-                        vehicle=vehicle.name, thrusters=tuple(t.name for t in vehicle.thrusters),
-                        esc_indices=tuple(t.esc_index for t in vehicle.thrusters), physics_rate_hz=args.physics_rate,
-                        odometry_rate_hz=args.odometry_rate, clock=args.clock, seed=args.seed,
-                        model_error=args.model_error, command=shlex.join(["uuv-plant", *argv]),
-                    ),
-                    min_period_s=1.0 / args.log_rate if args.log_rate else 0.0,
-                    max_bytes=None if args.log_max_mb is None else int(args.log_max_mb * 1e6),
-                )
-            except OSError as ex:
-                raise ConfigError(f"cannot write the truth log {log_path}: {ex.strerror or ex}") from ex
+            truth = _truth_writer(args, argv, vehicle, log_path)
         runner = plant_runner(
             vehicle, setup, opened.bus, sender, steps_per_period=n, lockstep=args.clock == "lockstep",
             reset_counter=reset_counter, esc_status_rate_hz=args.esc_status_rate, esc_timeout_s=args.esc_timeout,

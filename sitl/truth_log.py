@@ -5,7 +5,7 @@ Format (version 1)
 Lines starting with ``#`` are metadata, ``# key: value``, in this order:
 ``format`` (``uuv-plant truth log 1``), ``vehicle``, ``thrusters`` (names,
 comma-separated, vehicle-file order), ``esc_indices``, ``physics_rate_hz``,
-``odometry_rate_hz``, ``clock`` (realtime | lockstep), ``seed``,
+``odometry_rate_hz``, ``clock`` (realtime | lockstep | ardupilot-json), ``seed``,
 ``model_error``, ``command`` (the plant's command line). Then one CSV header
 line and one row per sim-link period (the instants ODOMETRY is sent):
 
@@ -145,6 +145,10 @@ class TruthLogWriter:
         if now - self._last_flush >= self._flush_period_s:
             self._file.flush()
             self._last_flush = now
+
+    def restart(self) -> None:
+        """The run starts again from t = 0 (ArduPilot SITL restarted): the next row is written whatever its time."""
+        self._last_time_s = None
 
     def flush(self) -> None:
         if self._file is not None:

@@ -40,6 +40,7 @@ EDGE = {
         ("esc_node", "DroneCAN ESC nodes on the CAN bus"),
         ("bus_tap", "what the ESC nodes hear of the CAN bus, stamped on the wall clock"),
         ("simlink_sender", "ODOMETRY over UDP"),
+        ("json_backend", "ArduPilot SITL's JSON physics interface over UDP"),
         ("truth_log", "writes the truth log to disk"),
         ("*link*", "links"),
         ("main*", "entry points"),

@@ -46,6 +46,31 @@ def _clamp(x: float, limit: float) -> float:
     return limit if x > limit else (-limit if x < -limit else x)
 
 
+def ideal_reading(motion: TrueMotion, gravity_ms2: float,
+                  position_m: Sequence[float] = (0.0, 0.0, 0.0)) -> tuple[float, ...]:
+    """(f, omega) of an ideal IMU at position_m (body): the module docstring's f, and the body rates."""
+    s, nd = motion.state, motion.nu_dot
+    e, ex, ey, ez = s[3], s[4], s[5], s[6]
+    u, v, w, p, q, r = s[7:13]
+    k0 = 2.0 * (ex * ez - e * ey)
+    k1 = 2.0 * (ey * ez + e * ex)
+    k2 = 1.0 - 2.0 * (ex * ex + ey * ey)
+    g = gravity_ms2
+    # v_dot + omega x v - g k
+    f0 = nd[0] + q * w - r * v - g * k0
+    f1 = nd[1] + r * u - p * w - g * k1
+    f2 = nd[2] + p * v - q * u - g * k2
+    rx, ry, rz = position_m
+    if rx or ry or rz:
+        a0, a1, a2 = nd[3], nd[4], nd[5]
+        # omega x r, then omega_dot x r + omega x (omega x r)
+        c0, c1, c2 = q * rz - r * ry, r * rx - p * rz, p * ry - q * rx
+        f0 += a1 * rz - a2 * ry + q * c2 - r * c1
+        f1 += a2 * rx - a0 * rz + r * c0 - p * c2
+        f2 += a0 * ry - a1 * rx + p * c1 - q * c0
+    return (f0, f1, f2, p, q, r)
+
+
 class Imu:
     def __init__(self, config: ImuConfig, *, gravity_ms2: float, rng: Rng, faults: Sequence[SensorFault] = ()):
         self.config = config
@@ -73,26 +98,7 @@ class Imu:
 
     def true_reading(self, motion: TrueMotion) -> tuple[float, ...]:
         """(f, omega) an ideal IMU at r would read: the module docstring's f."""
-        s, nd = motion.state, motion.nu_dot
-        e, ex, ey, ez = s[3], s[4], s[5], s[6]
-        u, v, w, p, q, r = s[7:13]
-        k0 = 2.0 * (ex * ez - e * ey)
-        k1 = 2.0 * (ey * ez + e * ex)
-        k2 = 1.0 - 2.0 * (ex * ex + ey * ey)
-        g = self._g
-        # v_dot + omega x v - g k
-        f0 = nd[0] + q * w - r * v - g * k0
-        f1 = nd[1] + r * u - p * w - g * k1
-        f2 = nd[2] + p * v - q * u - g * k2
-        rx, ry, rz = self.config.position_m
-        if rx or ry or rz:
-            a0, a1, a2 = nd[3], nd[4], nd[5]
-            # omega x r, then omega_dot x r + omega x (omega x r)
-            c0, c1, c2 = q * rz - r * ry, r * rx - p * rz, p * ry - q * rx
-            f0 += a1 * rz - a2 * ry + q * c2 - r * c1
-            f1 += a2 * rx - a0 * rz + r * c0 - p * c2
-            f2 += a0 * ry - a1 * rx + p * c1 - q * c0
-        return (f0, f1, f2, p, q, r)
+        return ideal_reading(motion, self._g, self.config.position_m)
 
     def update(self, motion: TrueMotion) -> ImuSample | None:
         """A reading if one is due at motion.time_s, else None."""
