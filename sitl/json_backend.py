@@ -23,6 +23,7 @@ from __future__ import annotations
 import logging
 import math
 import socket
+import time
 from collections import Counter
 from dataclasses import replace
 
@@ -51,6 +52,8 @@ log = logging.getLogger("uuv-plant")
 
 #: wall seconds the socket waits at most, so that a stop request is acted on promptly
 RECV_TIMEOUT_S = 0.1
+#: wall seconds of silence after which the server says (once) that it waits for SITL again
+SILENCE_REPORT_S = 5.0
 
 
 def check_vectored_6dof(vehicle) -> None:
@@ -176,13 +179,20 @@ class JsonServer:
 
     def run(self, duration_s: float | None = None) -> None:
         log.info("waiting for ArduPilot SITL servo packets on UDP %s:%d", self.host, self.port)
+        last_packet = time.monotonic()
+        reported = True  # the line above
         while not self.stop_requested:
             try:
                 data, peer = self._sock.recvfrom(2048)
             except TimeoutError:
+                if not reported and time.monotonic() - last_packet >= SILENCE_REPORT_S:
+                    log.info("no servo packet for %.0f s: waiting for ArduPilot SITL servo packets on UDP %s:%d",
+                             SILENCE_REPORT_S, self.host, self.port)
+                    reported = True
                 continue
             except OSError as ex:
                 raise LinkError(f"UDP {self.host}:{self.port}: {ex.strerror or ex}") from ex
+            last_packet, reported = time.monotonic(), False
             self.handle(data, peer)
             if duration_s is not None and self.physics.time_s >= duration_s - 1e-12:
                 break
