@@ -15,7 +15,7 @@ distance from the body origin down to the floor. State noise, sensors, CAN and E
 
 ``JsonServer`` serves one UDP socket: it answers each datagram's sender; what is not a servo packet is
 counted and dropped, the first of each kind logged. It has no timeout: SITL re-sends its servos when an answer
-is lost, and while nothing comes the server waits.
+is lost, and while nothing comes the server waits (saying so once after SILENCE_REPORT_S of silence).
 """
 
 from __future__ import annotations
