@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import can
 
 from protocols.dronecan_frames import CanFrame
-from protocols.dronecan_mcast import bus_number
+from protocols.dronecan_mcast import DroneCanMulticastBus, bus_number
 from protocols.errors import ConfigError, LinkError
 
 MULTICAST_GROUP = "ff11:7079:7468:6f6e:6465:6d6f:6d63:6173"
@@ -296,9 +296,14 @@ class CanPort:
         self._own = frozenset(own_node_ids)
         self._admit = admit
         self.frames_read = 0
+        # the multicast bus hands frames over without a can.Message each (half of a frame's cost); while
+        # recording, frames go through can.Message, which the recorder needs anyway
+        self._frames = bus if isinstance(bus, DroneCanMulticastBus) and recorder is None else None
 
     def send(self, frames: Iterable[CanFrame]) -> int:
         """Send frames in order; return how many."""
+        if self._frames is not None:
+            return self._send_frames(self._frames, frames)
         bus = self.bus
         recorder = self.recorder
         count = 0
@@ -315,8 +320,39 @@ class CanPort:
             count += 1
         return count
 
+    @staticmethod
+    def _send_frames(bus: DroneCanMulticastBus, frames: Iterable[CanFrame]) -> int:
+        count = 0
+        for frame in frames:
+            try:
+                bus.send_frame(frame.can_id, frame.data)
+            except can.CanError as ex:
+                raise LinkError(f"CAN send of frame {frame.can_id:08X}#{frame.data.hex()} failed: {ex}") from ex
+            count += 1
+        return count
+
+    def _receive_frame(self, bus: DroneCanMulticastBus) -> CanFrame | None:
+        own = self._own
+        admit = self._admit
+        while True:
+            try:
+                got = bus.receive_frame()
+            except can.CanError as ex:
+                raise LinkError(f"CAN receive failed: {ex}") from ex
+            if got is None:
+                return None
+            self.frames_read += 1
+            can_id, extended, fd, data = got
+            if not extended or fd or (can_id & 0x7F) in own:
+                continue
+            frame = CanFrame(can_id, data)
+            if admit is None or admit(frame):
+                return frame
+
     def receive(self) -> CanFrame | None:
         """The next received DroneCAN frame of another node, or None at once when nothing is pending."""
+        if self._frames is not None and self._frames.filters is None:
+            return self._receive_frame(self._frames)
         bus = self.bus
         recorder = self.recorder
         own = self._own

@@ -72,14 +72,16 @@ def encode(msg: can.Message) -> bytes:
     """The datagram of one data frame; ValueError for what the format cannot carry."""
     if msg.is_error_frame or msg.is_remote_frame:
         raise ValueError("the DroneCAN multicast format carries data frames only, not error or remote frames")
-    data = bytes(msg.data)
-    if len(data) not in (FD_LENGTHS if msg.is_fd else range(9)):
-        raise ValueError(f"a {'CAN FD' if msg.is_fd else 'classic CAN'} frame cannot carry {len(data)} data bytes")
-    limit = 0x1FFFFFFF if msg.is_extended_id else 0x7FF
-    if not 0 <= msg.arbitration_id <= limit:
-        raise ValueError(f"CAN id {msg.arbitration_id:#x} does not fit a {'29' if msg.is_extended_id else '11'}-bit id")
-    body = CRC_BODY.pack(FLAG_CANFD if msg.is_fd else 0,
-                         msg.arbitration_id | (EXTENDED_ID if msg.is_extended_id else 0)) + data
+    return encode_frame(msg.arbitration_id, bytes(msg.data), extended=msg.is_extended_id, fd=msg.is_fd)
+
+
+def encode_frame(can_id: int, data: bytes, *, extended: bool = True, fd: bool = False) -> bytes:
+    """The datagram of the data frame (can_id, data); ValueError for what the format cannot carry."""
+    if len(data) not in (FD_LENGTHS if fd else range(9)):
+        raise ValueError(f"a {'CAN FD' if fd else 'classic CAN'} frame cannot carry {len(data)} data bytes")
+    if not 0 <= can_id <= (0x1FFFFFFF if extended else 0x7FF):
+        raise ValueError(f"CAN id {can_id:#x} does not fit a {'29' if extended else '11'}-bit id")
+    body = CRC_BODY.pack(FLAG_CANFD if fd else 0, can_id | (EXTENDED_ID if extended else 0)) + data
     return struct.pack("<HH", MAGIC, binascii.crc_hqx(body, 0xFFFF)) + body
 
 
@@ -211,10 +213,44 @@ class DroneCanMulticastBus(can.BusABC):
             datagram = encode(msg)
         except ValueError as ex:
             raise can.CanOperationError(f"dronecan_mcast: {ex}") from None
+        self._send(datagram)
+
+    def _send(self, datagram: bytes) -> None:
         try:
             self._tx.sendto(datagram, self.group)
         except OSError as ex:
             raise can.CanOperationError(f"dronecan_mcast: send to {self.group[0]} failed: {ex}") from ex
+
+    # Frames without can.Message objects, for protocols.canbus.CanPort (a lockstep tick's cost is per frame).
+
+    def send_frame(self, can_id: int, data: bytes) -> None:
+        """Send one classic data frame with a 29-bit id."""
+        try:
+            datagram = encode_frame(can_id, data)
+        except ValueError as ex:
+            raise can.CanOperationError(f"dronecan_mcast: {ex}") from None
+        self._send(datagram)
+
+    def receive_frame(self) -> tuple[int, bool, bool, bytes] | None:
+        """The next pending frame of another sender as (id, extended, fd, data), or None at once.
+
+        As recv(): own frames skipped unless receive_own_messages, bad datagrams counted and
+        dropped; python-can's software filters are not applied (CanPort sets none).
+        """
+        while True:
+            try:
+                datagram, source = self._rx.recvfrom(MAX_DATAGRAM + 1)
+            except BlockingIOError:
+                return None
+            except OSError as ex:
+                raise can.CanOperationError(f"dronecan_mcast: receive on {self.group[0]} failed: {ex}") from ex
+            if not self.receive_own_messages and self._is_own(source):
+                continue
+            frame = decode(datagram)
+            if isinstance(frame, str):
+                self._count(frame, source)
+                continue
+            return frame
 
     def fileno(self) -> int:
         return self._rx.fileno()

@@ -67,6 +67,7 @@ from sitl.sensor_link import SensorStream
 from sitl.sensors import FaultKind, SensorFault, SensorId
 from sitl.simlink_sender import SimLinkSender, parse_endpoint
 from sitl.thrusters import ThrusterReading
+from sitl.tick_budget import TickBudget
 from sitl.truth_log import TruthLogHeader, TruthLogWriter
 from uuv_autopilot.gnc.attitude import from_euler
 from uuv_autopilot.vehicles import load_vehicle
@@ -148,6 +149,7 @@ class PlantRunner:
         self._last_overrun_report = time.monotonic()
         self._reported_overruns = 0
         self._offline = 0
+        self.budget = TickBudget(time.perf_counter)
 
     # -- pieces shared by both clocks
 
@@ -259,7 +261,7 @@ class PlantRunner:
             self._last_overrun_report = now
 
     def _run_lockstep(self) -> None:
-        plant, gate, esc = self.plant, self.gate, self.esc
+        plant, gate, esc, budget = self.plant, self.gate, self.esc, self.budget
         self.send_odometry()
         gate.odometry_sent(time.monotonic())
         first = True
@@ -284,19 +286,28 @@ class PlantRunner:
                         resend_at = now + FIRST_ANSWER_RESEND_S
                 elif gate.check(now):
                     self._stall()
+                    budget.restart()
             if self._done():
                 break
             if first:
                 self._hear_out()
                 first = False
                 pacer = self._pacer()
+                budget.restart()
+            else:
+                budget.mark("wait")
             self.advance_period()
+            budget.mark("physics")
             if not self._done():
                 if pacer is not None:
                     self._pace(pacer)
+                    budget.mark("wait")
                 self.send_odometry()
                 gate.odometry_sent(time.monotonic())
+                budget.mark("send")
             self.end_period()
+            budget.mark("publish")
+            budget.tick_done()
 
     def _pacer(self) -> RealTimeClock | None:
         """With max_speed, a clock whose ticks are one sim-link period / max_speed of wall time apart."""
@@ -751,6 +762,8 @@ def run(args: argparse.Namespace, argv: Sequence[str]) -> int:
         )
         if runner.sensors is not None:
             log.info("%s", runner.sensors.describe())
+        if runner.lockstep:
+            log.info("%s", runner.budget.report())
     finally:
         if truth is not None:
             truth.close()

@@ -19,7 +19,9 @@ at rest 2 m deep over a floor at 10 m: four IMU readings per 100 Hz tick, the
 compass, pressure, DVL and GPS at their rates), so the iteration includes decoding
 them and the navigation task feeding the EKF; the controller still flies the
 scripted ODOMETRY (``--state truth``, the estimator in the shadow: the same work).
-The navigation task's own time per tick is reported beside the iteration's.
+The estimator's time per tick (the navigation tasks: with the truth flown, the
+shadow task after the RawCommand does the feeding) is reported beside the
+iteration's.
 """
 
 from __future__ import annotations
@@ -91,6 +93,7 @@ def loop_iteration_cost(
     period_us = int(round(1e6 / rate_hz))
     samples: list[float] = []
     nav_us: list[float] = []
+    nav_tick_us = [0.0]  # both navigation tasks of the tick
     steps_per_tick = int(round(400.0 / rate_hz))
     bank = SensorBank(v.vehicle, floor_depth_m=10.0, seed=1) if sensors else None
     dvl = v.vehicle.sensors.dvl
@@ -100,10 +103,11 @@ def loop_iteration_cost(
         def wrapper():
             t0 = time.perf_counter()
             run()
-            nav_us.append((time.perf_counter() - t0) * 1e6)
+            nav_tick_us[0] += (time.perf_counter() - t0) * 1e6
         return wrapper
 
-    ap.tasks = tuple(dataclasses.replace(t, run=timed(t.run)) if t.name == "navigation" else t for t in ap.tasks)
+    ap.tasks = tuple(dataclasses.replace(t, run=timed(t.run)) if t.name in ("navigation", "shadow_navigation") else t
+                     for t in ap.tasks)
     saturated = 0
     try:
         t_usec = 0
@@ -125,8 +129,10 @@ def loop_iteration_cost(
                 sender.send(datagram)
             t_usec += period_us
             t0 = time.perf_counter()
+            nav_tick_us[0] = 0.0
             ap.iterate()
             dt = time.perf_counter() - t0
+            nav_us.append(nav_tick_us[0])
             if k == 100:
                 # armed in GUIDED with a target 1 m ahead (after the ESCs are seen and the state is fresh)
                 ap._set_mode(ap.mode.number.GUIDED)

@@ -27,7 +27,7 @@ pause of this shared machine does not move it. Sections (``--only NAME``):
   a probe process saw meanwhile, and the p99 of the targets no stall overlapped.
 - loop: one whole autopilot loop iteration (tools.autopilot_bench), without
   and with the sensor readings of the period (decoding them and the navigation
-  task feeding the EKF), the navigation task's own time per tick, and the work
+  task feeding the EKF), the navigation tasks' own time per tick, and the work
   per control tick the autopilot reports itself (LOOP_US) in a running stack
   at 100 Hz and 400 Hz.
 - mission: mission upload time for 100 and 1000 items against the running
@@ -56,6 +56,7 @@ import textwrap
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 
 @dataclass(frozen=True)
@@ -68,6 +69,7 @@ class Figure:
 
 
 QUICK = False  # --quick: a smoke run with few repetitions (tests); figures are then rough
+AGAINST: str | None = None  # --against REV: the stack section races that git revision's stack
 
 
 def per_call_us(fn: Callable[[], object], *, calls: int = 2000, repeats: int = 15) -> float:
@@ -268,22 +270,25 @@ class _StackSession:
     """A whole stack for a benchmark: armed in GUIDED holding a pose, with a ground station and a bus listener."""
 
     def __init__(self, *, clock: str, rate_hz: float, vehicle: str = "bluerov2_heavy", listen: bool = False,
-                 plant_args: tuple[str, ...] = (), state: str | None = None) -> None:
+                 plant_args: tuple[str, ...] = (), state: str | None = None, bus: str = "dronecan_mcast",
+                 repo: Path | None = None) -> None:
+        """bus: the interface, on a private port; repo: run the processes of that source tree instead of this one."""
         import tempfile
-        from pathlib import Path
 
         from tools.stack import BusChoice, Stack, StackConfig, free_udp_port
 
         self._tmp = tempfile.TemporaryDirectory(prefix="uuv-bench-")
         self.gcs_port = free_udp_port()
-        self.bus_choice = BusChoice.parse("udp_multicast")
+        self.bus_choice = BusChoice.parse(bus, port=free_udp_port("0.0.0.0") if bus == "dronecan_mcast" else None)
+        env = () if repo is None else (("PYTHONPATH", str(repo)),)
         self.stack = Stack(StackConfig(log_dir=Path(self._tmp.name), vehicle=vehicle, clock=clock, rate_hz=rate_hz,
                                        bus=self.bus_choice, gcs_links=(f"udpout:127.0.0.1:{self.gcs_port}",),
-                                       plant_args=("--initial-depth", "2", *plant_args), state=state))
+                                       plant_args=("--initial-depth", "2", *plant_args), state=state, env=env))
         self.listen = listen
         self.gcs = None
         self.bus = None
         self._decoder = None
+        self.stderr: dict[str, str] = {}  # each process's stderr, kept after the stack stopped
 
     def __enter__(self) -> _StackSession:
         from protocols.canbus import BusConfig, open_bus
@@ -293,7 +298,8 @@ class _StackSession:
         try:
             self.gcs = GcsClient(f"udpin:127.0.0.1:{self.gcs_port}")
             if self.listen:
-                self.bus = open_bus(BusConfig("udp_multicast", self.bus_choice.channel, port=self.bus_choice.port)).bus
+                choice = self.bus_choice
+                self.bus = open_bus(BusConfig(choice.interface, choice.channel, port=choice.port)).bus
                 self._decoder = Decoder(local_node_ids=(99,))
             self.stack.start()
             self.stack.wait_healthy(60.0)
@@ -314,6 +320,8 @@ class _StackSession:
             if self.bus is not None:
                 self.bus.shutdown()
             self.stack.stop()
+            for child in self.stack.children():
+                self.stderr[child.name] = child.stderr_path.read_text(errors="replace")
         finally:
             self._tmp.cleanup()
 
@@ -333,7 +341,7 @@ class _StackSession:
         The arrival is the kernel's receive stamp of the transfer's last frame
         (SO_TIMESTAMPNS, which python-can's udp_multicast asks for), moved from
         CLOCK_REALTIME to CLOCK_MONOTONIC, so this process's own scheduling
-        delays do not enter the figures.
+        delays do not enter the figures (the sessions that listen run on that bus).
         """
         from protocols.dronecan import AUTOPILOT_NODE_ID
         from protocols.dronecan_messages import RawCommand
@@ -360,27 +368,97 @@ def _rates() -> tuple[float, ...]:
     return (100.0,) if QUICK else (100.0, 400.0)
 
 
-def _lockstep_speed(rate: float, **session) -> float:
-    with _StackSession(clock="lockstep", rate_hz=rate, **session) as s:
+@dataclass(frozen=True)
+class LockstepRun:
+    speeds: tuple[float, ...]  # simulated s per wall s, per window
+    cpu_us_per_tick: dict[str, float]  # per process, utime + stime over the windows
+    stderr: dict[str, str]  # each process's, after the stack stopped
+
+
+def _lockstep_run(rate: float, **session) -> LockstepRun:
+    s = _StackSession(clock="lockstep", rate_hz=rate, **session)
+    with s:
         s.serve(1.0)
+        pids = {c.name: c.pid for c in s.stack.children()}
         speeds = []
+        c0, t0 = {n: _cpu_s(p) for n, p in pids.items()}, s.sim_time()
         for _ in range(_windows()):
             s0, w0 = s.sim_time(), time.monotonic()
             s.serve(1.0 if QUICK else 3.0)
             speeds.append((s.sim_time() - s0) / (time.monotonic() - w0))
-    return statistics.median(speeds)
+        ticks = max((s.sim_time() - t0) * rate, 1.0)
+        cpu = {n: 1e6 * (_cpu_s(p) - c0[n]) / ticks for n, p in pids.items()}
+    return LockstepRun(tuple(speeds), cpu, s.stderr)
+
+
+def _lockstep_speed(rate: float, **session) -> float:
+    return statistics.median(_lockstep_run(rate, **session).speeds)
+
+
+def _budget_figures(stderr: dict[str, str]) -> list[Figure]:
+    from tools.lockstep_bench import autopilot_budget, plant_budget
+
+    out = []
+    plant = plant_budget(stderr.get("uuv-plant", ""))
+    autopilot = autopilot_budget(stderr.get("uuv-autopilot", ""))
+    if plant is None or autopilot is None:
+        raise RuntimeError("the lockstep stack reported no per-tick budget at exit")
+    for phase, us in plant.items():
+        out.append(Figure("stack", f"  where a tick goes, uuv-plant: {phase}", us, "us"))
+    for task, us in autopilot.items():
+        if us >= 1.0:
+            out.append(Figure("stack", f"  where a tick goes, uuv-autopilot task: {task}", us, "us"))
+    return out
 
 
 def stack_figures() -> list[Figure]:
-    out = []
-    for rate in _rates():
-        out.append(Figure("stack", f"lockstep whole stack, {rate:.0f} Hz control, armed GUIDED hold (BlueROV2 Heavy)",
-                          _lockstep_speed(rate), "sim s/wall s", ">= 20 at 100 Hz" if rate == 100.0 else ""))
+    runs = [_lockstep_run(100.0)]
+    baseline: list[LockstepRun] = []
+    if AGAINST is not None:
+        runs, baseline = _race(AGAINST, runs)
+    out = [Figure("stack", "lockstep whole stack, 100 Hz control, armed GUIDED hold (BlueROV2 Heavy)",
+                  _median_speed(runs), "sim s/wall s", ">= 20 at 100 Hz")]
+    out += _cpu_figures(runs, "")
+    if baseline:
+        out.append(Figure("stack", f"  the same at {AGAINST} (its default bus), in turn with this tree",
+                          _median_speed(baseline), "sim s/wall s"))
+        out += _cpu_figures(baseline, f" at {AGAINST}")
+        out.append(Figure("stack", f"  speed-up against {AGAINST}", _median_speed(runs) / _median_speed(baseline), "x",
+                          ">= 2"))
+    out.extend(_budget_figures(runs[0].stderr))
+    out.append(Figure("stack", "  the same on python-can's udp_multicast bus (the default before dronecan_mcast)",
+                      _lockstep_speed(100.0, bus="udp_multicast"), "sim s/wall s"))
+    for rate in _rates()[1:]:
+        out.append(Figure("stack", f"  the same at {rate:.0f} Hz control", _lockstep_speed(rate), "sim s/wall s"))
     out.append(Figure("stack", "  the same at 100 Hz, ODOMETRY only (plant --no-sensors, no EKF)",
                       _lockstep_speed(100.0, plant_args=("--no-sensors",)), "sim s/wall s"))
     out.append(Figure("stack", "  the same at 100 Hz, flying the estimate (--state estimate, floor at 20 m)",
                       _lockstep_speed(100.0, plant_args=("--floor-depth", "20"), state="estimate"), "sim s/wall s"))
     return out
+
+
+def _median_speed(runs: list[LockstepRun]) -> float:
+    return statistics.median(v for r in runs for v in r.speeds)
+
+
+def _cpu_figures(runs: list[LockstepRun], where: str) -> list[Figure]:
+    return [Figure("stack", f"  CPU per tick{where}, {name} (utime + stime)",
+                   statistics.median(r.cpu_us_per_tick[name] for r in runs), "us")
+            for name in sorted(runs[0].cpu_us_per_tick)]
+
+
+def _race(rev: str, runs: list[LockstepRun]) -> tuple[list[LockstepRun], list[LockstepRun]]:
+    """This tree's sessions and rev's, taken in turn (this tree's first one already run)."""
+    from tools.lockstep_bench import default_bus, revision_tree
+
+    baseline: list[LockstepRun] = []
+    with revision_tree(rev) as tree:
+        turns = 1 if QUICK else 3
+        for turn in range(turns):
+            baseline.append(_lockstep_run(100.0, repo=tree, bus=default_bus(tree)))
+            if turn < turns - 1:
+                runs = [*runs, _lockstep_run(100.0)]
+    return runs, baseline
 
 
 def _busy_loop(seconds: float) -> subprocess.Popen:
@@ -412,7 +490,7 @@ def realtime_figures() -> list[Figure]:
     for rate in _rates():
         for load in ("idle", "busy"):
             busy = None
-            with _StackSession(clock="realtime", rate_hz=rate, listen=True) as session:
+            with _StackSession(clock="realtime", rate_hz=rate, listen=True, bus="udp_multicast") as session:
                 try:
                     session.serve(1.0)
                     if load == "busy":
@@ -470,7 +548,7 @@ def latency_figures(*, samples: int = 50) -> list[Figure]:
     lat_ms: list[float] = []
     clean_ms: list[float] = []
     unsteady = 0
-    session = _StackSession(clock="realtime", rate_hz=100.0, vehicle="paper", listen=True)
+    session = _StackSession(clock="realtime", rate_hz=100.0, vehicle="paper", listen=True, bus="udp_multicast")
     with StallProbe(threshold_s=0.002) as probe, session:
         session.serve(6.0 if QUICK else 12.0)
         windows = []
@@ -531,9 +609,9 @@ def autopilot_figures() -> list[Figure]:
     runs = [loop_iteration_cost(sensors=True, iterations=200 if QUICK else 2000) for _ in range(1 if QUICK else 3)]
     out.append(Figure("loop", "  adaptive, with the period's sensor readings (decoded, fed to the EKF) p50",
                       statistics.median(r["p50_us"] for r in runs), "us"))
-    out.append(Figure("loop", "  of which the navigation task (4 IMU propagations + aids at their rates) p50",
+    out.append(Figure("loop", "  of which the navigation tasks (4 IMU propagations + aids at their rates) p50",
                       statistics.median(r["nav_p50_us"] for r in runs), "us"))
-    out.append(Figure("loop", "  the navigation task p99", statistics.median(r["nav_p99_us"] for r in runs), "us"))
+    out.append(Figure("loop", "  the navigation tasks p99", statistics.median(r["nav_p99_us"] for r in runs), "us"))
     for rate in () if QUICK else _rates():  # --quick: the stack sections start stacks already
         values = []
         with _StackSession(clock="realtime", rate_hz=rate) as session:
@@ -608,9 +686,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--only", action="append", choices=sorted(SECTIONS), help="run only this section (repeatable)")
     p.add_argument("--json", dest="json_path", help="also write the figures to this JSON file")
     p.add_argument("--quick", action="store_true", help="few repetitions: checks that every figure runs")
+    p.add_argument("--against", metavar="REV",
+                   help="stack section: also run git revision REV's lockstep stack, in turn with this tree's, "
+                        "and print the speed-up (tools.lockstep_bench)")
     args = p.parse_args(argv)
-    global QUICK
+    global QUICK, AGAINST
     QUICK = args.quick
+    AGAINST = args.against
     figures: list[Figure] = []
     print(f"machine: {machine()}")
     reference = {"start": reference_ms()}
@@ -627,3 +709,7 @@ def main(argv: list[str] | None = None) -> int:
             json.dump({"machine": machine(), "reference_ms": reference, "figures": [asdict(f) for f in figures]},
                       fh, indent=2)
     return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

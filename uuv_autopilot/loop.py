@@ -9,13 +9,14 @@ controller state, the last sim-link state and the link-health times. Its
 task                rate         budget us  what
 ==================  ===========  =========  ===============================================
 sim_link_input      control      500        newest ODOMETRY (real time; lockstep: the tick's), readings queued
-navigation          control      1000       readings fed to the estimator; the state flown (estimate or truth)
+navigation          control      1000       the state flown: the estimate (readings fed to it first) or the truth
 mavlink_input       every pass   1000       GCS messages: commands, targets, missions, params, sticks
 mission             every pass   300        upload re-requests and timeouts, AUTO's events, MISSION_CURRENT
 failsafe            every pass   100        failsafe decisions (failsafe.py), applied
 mode_reference      control      200        the mode's setpoint, free axes follow the state
 controller          control      1500       reference models + law + adaptation + allocation
 send_thrust         control      300        one RawCommand (zeros when not controlling)
+shadow_navigation   control      1000       flying the truth: the readings fed to the estimator now
 can_poll            every pass   500        ESC Status / NodeStatus, own NodeStatus
 controller_log      control      200        one row of the controller log
 nav_log             control      200        one row of the navigation log (estimate beside truth)
@@ -40,6 +41,9 @@ the CAN bus and the failsafes are served even when the plant is gone. The bus
 is read after the RawCommand went out, not before: ESC health one pass old is
 as good for the failsafes and the allocation, and reading some eight frames
 (the ESCs' Status and our own echo) no longer delays the answer to the plant.
+For the same reason the estimator in the shadow (``--state truth``) takes its
+readings after the RawCommand: nothing before it reads the filter, and its
+work (a third of a tick) overlaps the plant's physics instead of preceding it.
 
 Clocks. Real time (:class:`~uuv_autopilot.clock.WallClock`): a tick every
 control period on absolute deadlines, the newest state taken, a RawCommand
@@ -310,6 +314,7 @@ class Autopilot:
             Task("mode_reference", CONTROL, 200, self._mode_reference),
             Task("controller", CONTROL, 1500, self._control),
             Task("send_thrust", CONTROL, 300, self._send_thrust),
+            Task("shadow_navigation", CONTROL, 1000, self._shadow_navigation),
             Task("can_poll", EVERY_PASS, 500, self._can_poll),
             Task("controller_log", CONTROL, 200, self._log_row),
             Task("nav_log", CONTROL, 200, self._nav_log_row),
@@ -617,22 +622,31 @@ class Autopilot:
         self.truth_wall_s = now_wall
 
     def _navigation(self) -> None:
-        """The tick's readings into the estimator; the state flown (uuv_autopilot.estimation) and the tick's pose."""
+        """The state flown (uuv_autopilot.estimation; the estimate after the tick's readings) and the tick's pose."""
         est = self.estimation
-        before = est.time_s
-        est.update()
         if est.source is StateSource.TRUTH:
             self.state, self.state_wall_s = self.truth, self.truth_wall_s
-        elif (s := est.estimate()) is not None and est.time_s > before:
-            counter = 0 if self.truth is None else self.truth.reset_counter
-            self.state = SimState(time_usec_from_s(s.time_s), s.position_ned_m, s.q, s.velocity_body_ms,
-                                  s.rates_body_rads, counter)
-            self.state_wall_s = self._wall()
+        else:
+            before = est.time_s
+            self._feed_estimator()
+            if (s := est.estimate()) is not None and est.time_s > before:
+                counter = 0 if self.truth is None else self.truth.reset_counter
+                self.state = SimState(time_usec_from_s(s.time_s), s.position_ned_m, s.q, s.velocity_body_ms,
+                                      s.rates_body_rads, counter)
+                self.state_wall_s = self._wall()
+        if not self.tick.repeat:
+            self.tick = Tick(self.pose())
+
+    def _shadow_navigation(self) -> None:
+        if self.estimation.source is StateSource.TRUTH:
+            self._feed_estimator()
+
+    def _feed_estimator(self) -> None:
+        est = self.estimation
+        est.update()
         announcement = est.health_text()
         if announcement is not None:
             self.text(*announcement)
-        if not self.tick.repeat:
-            self.tick = Tick(self.pose())
 
     def _mavlink_input(self) -> None:
         now = self._wall()

@@ -166,3 +166,34 @@ def test_oracle_reads_real_candump_lines(tmp_path):
     result = decode_candump_log(str(path))
     assert result.invalid == 0 and result.skipped == 1
     assert tuple(result.transfers[0].payload.cmd) == (1, -1)
+
+
+@pytest.mark.parametrize("recording", [False, True])
+def test_port_on_the_multicast_bus_skips_other_own_ids_fd_and_standard_frames_with_and_without_a_recorder(
+        tmp_path, recording):
+    import random
+
+    import can
+
+    bus_no, mport = str(random.randrange(100, 256)), random.randrange(20000, 60000)
+    path = str(tmp_path / "bus.log") if recording else None
+    opened = open_bus(BusConfig("dronecan_mcast", bus_no, port=mport, log_path=path))
+    tool = can.Bus(interface="dronecan_mcast", channel=bus_no, port=mport)
+    try:
+        me = CanPort(opened.bus, recorder=opened.recorder, own_node_ids=(10,))
+        tool.send(can.Message(arbitration_id=0x0A, data=b"\x01", is_extended_id=False))
+        tool.send(can.Message(arbitration_id=0x1000000B, data=bytes(12), is_extended_id=True, is_fd=True))
+        tool.send(can.Message(arbitration_id=0x1000000A, data=b"\x02", is_extended_id=True))  # "node 10": ours
+        CanPort(tool).send(raw_command_frames([5], source_node_id=11, transfer_id=0))
+        got = []
+        deadline = time.monotonic() + 5.0
+        while me.frames_read < 4 and time.monotonic() < deadline:
+            if (frame := me.receive()) is None:
+                time.sleep(0.001)
+            else:
+                got.append(frame)
+    finally:
+        opened.close()
+        tool.shutdown()
+    assert me.frames_read == 4
+    assert [f.can_id & 0x7F for f in got] == [11]

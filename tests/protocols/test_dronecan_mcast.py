@@ -161,6 +161,50 @@ def test_malformed_datagrams_are_counted_and_dropped_and_the_bus_goes_on(open_bu
     assert "CRC" in bus.last_error and "from 127.0.0.1:" in bus.last_error
 
 
+def _wait_readable(bus, timeout_s=2.0):
+    import select
+
+    select.select([bus.fileno()], [], [], timeout_s)
+
+
+def test_frame_level_send_and_receive_carry_the_same_datagrams_as_messages(open_buses, bus_kwargs):
+    a, b = open_buses(**bus_kwargs), open_buses(**bus_kwargs)
+    a.send_frame(0x1401F40A, b"\x01\x02\xc0")
+    got = b.recv(2.0)
+    assert (got.arbitration_id, got.is_extended_id, bytes(got.data)) == (0x1401F40A, True, b"\x01\x02\xc0")
+    a.send(frame(0x42, b"\x07", is_fd=False))
+    _wait_readable(b)
+    assert b.receive_frame() == (0x42, True, False, b"\x07")
+    assert b.receive_frame() is None and a.receive_frame() is None  # never blocks; no own echo
+
+
+def test_frame_level_receive_counts_and_drops_malformed_datagrams(open_buses, bus_kwargs):
+    bus = open_buses(**bus_kwargs)
+    group = (f"239.65.82.{bus_kwargs['channel']}", bus_kwargs["port"])
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as raw:
+        raw.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton("127.0.0.1"))
+        raw.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 0)
+        for junk in (b"\x00", with_crc(0, 1 << 31, bytes(10)), encode(frame(0x77, b"ok"))):
+            raw.sendto(junk, group)
+    _wait_readable(bus)
+    import time
+
+    deadline = time.monotonic() + 2.0
+    got = None
+    while got is None and time.monotonic() < deadline:
+        got = bus.receive_frame()
+    assert got == (0x77, True, False, b"ok")
+    assert (bus.framing_errors, bus.crc_errors) == (2, 0)
+
+
+def test_frame_level_send_refuses_what_cannot_be_carried(open_buses, bus_kwargs):
+    bus = open_buses(**bus_kwargs)
+    with pytest.raises(can.CanOperationError, match="cannot carry 9 data bytes"):
+        bus.send_frame(0x42, bytes(9))
+    with pytest.raises(can.CanOperationError, match="does not fit a 29-bit id"):
+        bus.send_frame(1 << 29, b"")
+
+
 def test_by_default_nothing_is_sent_beyond_loopback(open_buses):
     bus = open_buses(channel="0")
     assert bus.group == ("239.65.82.0", PORT)
