@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from protocols import mavlink_fast
 from protocols.errors import ProtocolError
 from protocols.sensor_samples import (
     DvlSample,
@@ -243,7 +244,19 @@ class SensorDecoder:
         self.skipped = 0
 
     def messages(self, data: bytes) -> list:
-        """The parsed MAVLink messages of one datagram; corrupt bytes are skipped (counted)."""
+        """The parsed MAVLink messages of one datagram; corrupt bytes are skipped (counted).
+
+        The sim link's own frames are taken whole (protocols.mavlink_fast); pymavlink's parser reads
+        what follows the first frame that is not one, and every datagram while it holds a partial frame.
+        """
+        if self._mav.buf_len():
+            return self._parse(data)
+        fast, offset = mavlink_fast.split(data)
+        if offset == len(data):
+            return fast
+        return fast + self._parse(data[offset:])
+
+    def _parse(self, data: bytes) -> list:
         try:
             parsed = self._mav.parse_buffer(data) or []
         except mavlink.MAVError as ex:
