@@ -1,4 +1,4 @@
-"""MAVLink 2 frames of the sim link's own messages, split and decoded without pymavlink's byte parser.
+"""MAVLink 2 frames of the sim link's own messages, encoded and decoded without pymavlink's message objects.
 
 A sim-link datagram carries one control period: four to ten messages (HIL_SENSOR at
 the IMU rate, the other sensors at theirs, then ODOMETRY). pymavlink parses them byte
@@ -13,6 +13,10 @@ ids in :data:`FAST_IDS` and stops at the first thing it does not take (another
 message, a v1 frame, a bad CRC, a signature, garbage, a cut frame), returning the
 offset of that byte: the caller hands the rest to pymavlink's robust parser, so what
 is skipped or rejected there stays exactly as before.
+
+:class:`Packer` encodes them (one sequence number per sender, as pymavlink's
+``MAVLink`` object counts it), byte for byte as pymavlink's ``pack()`` does
+(tested): MAVLink 2, unsigned, trailing zero bytes of the payload cut.
 
 Frame (MAVLink 2): 0xFD, len, incompat_flags, compat_flags, seq, sysid, compid,
 msgid (u24 little endian), payload (len bytes, trailing zeros cut), CRC-16/MCRF4XX
@@ -61,6 +65,7 @@ class _Definition:
     unpacker: struct.Struct
     crc_extra: int
     fields: tuple[tuple[str, int, int], ...]  # (name, first value, count) in wire order; count 0: a scalar
+    wire: tuple[tuple[int, int], ...]  # (argument index in declared order, count) in wire order
 
 
 def _definition(cls) -> _Definition:
@@ -70,7 +75,9 @@ def _definition(cls) -> _Definition:
     for name, length in zip(cls.ordered_fieldnames, cls.lengths):
         fields.append((name, k, 0 if length == 1 else length))
         k += length
-    return _Definition(cls.msgname, cls.unpacker, cls.crc_extra, tuple(fields))
+    declared = {wire_index: i for i, wire_index in enumerate(cls.orders)}
+    wire = tuple((declared[j], 0 if length == 1 else length) for j, length in enumerate(cls.lengths))
+    return _Definition(cls.msgname, cls.unpacker, cls.crc_extra, tuple(fields), wire)
 
 
 FAST_IDS = (mavlink.MAVLINK_MSG_ID_HIL_SENSOR, mavlink.MAVLINK_MSG_ID_HIL_GPS, mavlink.MAVLINK_MSG_ID_DISTANCE_SENSOR,
@@ -102,3 +109,32 @@ def split(data: bytes) -> tuple[list[FastMessage], int]:
         out.append(msg)
         offset = frame_end
     return out, offset
+
+
+class Packer:
+    """MAVLink 2 frames of one sender (system, component) for the messages of FAST_IDS."""
+
+    def __init__(self, system_id: int, component_id: int) -> None:
+        if not 1 <= system_id <= 255 or not 0 <= component_id <= 255:
+            raise ValueError(f"MAVLink system id must be 1..255 and component id 0..255, got {system_id!r}, "
+                             f"{component_id!r}")
+        self.system_id = system_id
+        self.component_id = component_id
+        self.seq = 0
+
+    def pack(self, msg_id: int, *fields) -> bytes:
+        """One frame of message ``msg_id`` with its fields in declared order (arrays as sequences)."""
+        d = _DEFINITIONS[msg_id]
+        flat: list = []
+        for i, count in d.wire:
+            if count:
+                flat.extend(fields[i])
+            else:
+                flat.append(fields[i])
+        payload = d.unpacker.pack(*flat).rstrip(b"\x00") or b"\x00"
+        frame = HEADER.pack(STX_V2, len(payload), 0, 0, self.seq, self.system_id, self.component_id,
+                            msg_id & 0xFFFF, msg_id >> 16) + payload
+        crc = mavlink.x25crc(frame[1:])
+        crc.accumulate(bytes((d.crc_extra,)))
+        self.seq = (self.seq + 1) & 0xFF
+        return frame + CRC.pack(crc.crc)

@@ -72,6 +72,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from protocols import mavlink_fast
 from protocols.errors import ProtocolError
 
 DEFAULT_SIM_HOST = "127.0.0.1"
@@ -120,11 +121,12 @@ class OdometryEncoder:
             raise ValueError(
                 f"MAVLink system id must be 1..255 and component id 0..255, got {system_id!r}, {component_id!r}"
             )
-        self._mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self._packer = mavlink_fast.Packer(system_id, component_id)
 
     def encode(self, state: SimState) -> bytes:
         p, v, w = state.position_ned_m, state.velocity_body_ms, state.rates_body_rads
-        msg = mavlink.MAVLink_odometry_message(
+        return self._packer.pack(
+            ODOMETRY_ID,
             state.time_usec,
             FRAME_ID,
             CHILD_FRAME_ID,
@@ -138,10 +140,6 @@ class OdometryEncoder:
             ESTIMATOR_TYPE,
             QUALITY_PCT,
         )
-        data = msg.pack(self._mav)
-        # pack() leaves the sequence alone (MAVLink.send would advance it)
-        self._mav.seq = (self._mav.seq + 1) & 0xFF
-        return data
 
 
 def batch(messages: Sequence[bytes], limit: int = MAX_DATAGRAM_BYTES) -> list[bytes]:

@@ -95,14 +95,8 @@ class SensorEncoder:
         if not 0.0 <= dvl_range.min_altitude_m < dvl_range.max_altitude_m <= UINT16_MAX / 100.0:
             raise ValueError(f"DVL altitude window must be 0 <= min < max <= 655.35 m, got {dvl_range}")
         self.dvl_range = dvl_range
-        self._mav = {c: mavlink.MAVLink(None, srcSystem=system_id, srcComponent=c)
-                     for c in (IMU_COMPONENT_ID, GPS_COMPONENT_ID, DVL_COMPONENT_ID)}
-
-    def _pack(self, component: int, msg) -> bytes:
-        mav = self._mav[component]
-        data = msg.pack(mav)
-        mav.seq = (mav.seq + 1) & 0xFF  # pack() leaves the sequence alone
-        return data
+        self._imu, self._gps, self._dvl = (mavlink_fast.Packer(system_id, c)
+                                           for c in (IMU_COMPONENT_ID, GPS_COMPONENT_ID, DVL_COMPONENT_ID))
 
     def hil_sensor(self, *, imu: ImuSample | None = None, mag: MagSample | None = None,
                    pressure: PressureSample | None = None) -> bytes:
@@ -122,9 +116,8 @@ class SensorEncoder:
             fld, bits = (ut[0] / 100.0, ut[1] / 100.0, ut[2] / 100.0), bits | MAG_BITS
         if pressure is not None:
             press, temp, bits = pressure.pressure_pa / 100.0, pressure.temperature_c, bits | PRESSURE_BITS
-        msg = mavlink.MAVLink_hil_sensor_message(
-            time_usec_from_s(time_s), *acc, *gyr, *fld, press, 0.0, 0.0, temp, bits, 0)
-        return self._pack(IMU_COMPONENT_ID, msg)
+        return self._imu.pack(mavlink.MAVLINK_MSG_ID_HIL_SENSOR, time_usec_from_s(time_s), *acc, *gyr, *fld, press,
+                              0.0, 0.0, temp, bits, 0)
 
     def hil_gps(self, sample: GpsSample) -> bytes:
         t = time_usec_from_s(sample.time_s)
@@ -134,17 +127,16 @@ class SensorEncoder:
                 raise ValueError(f"GPS velocity {sample.velocity_ned_ms} m/s does not fit HIL_GPS (int16 cm/s)")
             speed = math.hypot(vn, ve)
             cog = int(round(math.degrees(math.atan2(ve, vn)) * 100.0)) % 36000
-            msg = mavlink.MAVLink_hil_gps_message(
-                t, mavlink.GPS_FIX_TYPE_3D_FIX, int(round(sample.lat_deg * 1e7)), int(round(sample.lon_deg * 1e7)),
+            return self._gps.pack(
+                mavlink.MAVLINK_MSG_ID_HIL_GPS, t, mavlink.GPS_FIX_TYPE_3D_FIX, int(round(sample.lat_deg * 1e7)),
+                int(round(sample.lon_deg * 1e7)),
                 int(round(sample.alt_m * 1000.0)), min(int(round(sample.hdop * 100.0)), UINT16_MAX - 1),
                 min(int(round(sample.vdop * 100.0)), UINT16_MAX - 1), min(int(round(speed * 100.0)), UINT16_MAX - 1),
                 int(round(vn * 100.0)), int(round(ve * 100.0)), int(round(vd * 100.0)), cog,
                 min(sample.satellites, UINT8_MAX - 1), 0, 0)
-        else:
-            msg = mavlink.MAVLink_hil_gps_message(
-                t, mavlink.GPS_FIX_TYPE_NO_FIX, 0, 0, 0, UINT16_MAX, UINT16_MAX, UINT16_MAX, 0, 0, 0, UINT16_MAX,
-                sample.satellites, 0, 0)
-        return self._pack(GPS_COMPONENT_ID, msg)
+        return self._gps.pack(
+            mavlink.MAVLINK_MSG_ID_HIL_GPS, t, mavlink.GPS_FIX_TYPE_NO_FIX, 0, 0, 0, UINT16_MAX, UINT16_MAX,
+            UINT16_MAX, 0, 0, 0, UINT16_MAX, sample.satellites, 0, 0)
 
     def dvl(self, sample: DvlSample) -> bytes:
         """DISTANCE_SENSOR then VISION_POSITION_DELTA, in one datagram."""
@@ -156,14 +148,15 @@ class SensorEncoder:
         else:
             distance, quality = _cm(r.max_altitude_m) + 1, QUALITY_INVALID
             delta, confidence = _NAN3, 0.0
-        distance_msg = mavlink.MAVLink_distance_sensor_message(
-            time_ms, _cm(r.min_altitude_m), _cm(r.max_altitude_m), min(distance, UINT16_MAX), DVL_DISTANCE_TYPE,
-            DVL_SENSOR_ID, DVL_ORIENTATION, UINT8_MAX, 0.0, 0.0, [0.0, 0.0, 0.0, 0.0], quality)
+        distance_frame = self._dvl.pack(
+            mavlink.MAVLINK_MSG_ID_DISTANCE_SENSOR, time_ms, _cm(r.min_altitude_m), _cm(r.max_altitude_m),
+            min(distance, UINT16_MAX), DVL_DISTANCE_TYPE, DVL_SENSOR_ID, DVL_ORIENTATION, UINT8_MAX, 0.0, 0.0,
+            [0.0, 0.0, 0.0, 0.0], quality)
         # the DVL measures no rotation: angle_delta is 0 (the autopilot takes its rates from the gyro)
-        delta_msg = mavlink.MAVLink_vision_position_delta_message(
-            time_usec_from_s(sample.time_s), time_usec_from_s(sample.interval_s), [0.0, 0.0, 0.0], list(delta),
-            confidence)
-        return self._pack(DVL_COMPONENT_ID, distance_msg) + self._pack(DVL_COMPONENT_ID, delta_msg)
+        delta_frame = self._dvl.pack(
+            mavlink.MAVLINK_MSG_ID_VISION_POSITION_DELTA, time_usec_from_s(sample.time_s),
+            time_usec_from_s(sample.interval_s), [0.0, 0.0, 0.0], list(delta), confidence)
+        return distance_frame + delta_frame
 
 
 # ----------------------------------------------------------------------------- decoders

@@ -98,3 +98,19 @@ def test_a_frame_cut_across_datagrams_is_joined_by_pymavlinks_buffer():
     got = decoder.messages(frame[30:] + frame)
     assert [m.get_type() for m in got] == ["ODOMETRY", "ODOMETRY"]
     assert struct.pack("<f", got[1].z) == struct.pack("<f", 3.0)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(messages, min_size=1, max_size=6), st.integers(1, 255), st.integers(0, 255), st.integers(0, 255))
+def test_frames_are_packed_byte_for_byte_as_pymavlink_packs_them(batch, system, component, first_seq):
+    from protocols.mavlink_fast import Packer
+
+    packer = Packer(system, component)
+    packer.seq = first_seq
+    mav = mavlink.MAVLink(None, srcSystem=system, srcComponent=component)
+    mav.seq = first_seq
+    for msg in batch:
+        expected = msg.pack(mav)
+        mav.seq = (mav.seq + 1) & 0xFF
+        assert packer.pack(msg.get_msgId(), *(getattr(msg, f) for f in msg.fieldnames)) == expected
+    assert packer.seq == mav.seq
