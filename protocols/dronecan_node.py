@@ -173,6 +173,11 @@ class DroneCanNode:
     def is_silent(self, node_id: int) -> bool:
         return node_id in self._silent
 
+    @property
+    def receiving(self) -> bool:
+        """A multi-frame transfer has begun and waits for its next frames."""
+        return self._reassembler.pending_sessions > 0
+
     def transfer_id(self, node_id: int, data_type: DataType, destination_node_id: int = 0) -> int:
         """Transfer id of the next transfer of ``data_type`` from ``node_id`` (to ``destination_node_id``)."""
         return self._tids[node_id].next(data_type, destination_node_id)

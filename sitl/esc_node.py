@@ -163,6 +163,11 @@ class EscNodes:
         """Block until a frame may be pending on the bus or ``timeout_s`` passed."""
         self._node.wait(timeout_s)
 
+    @property
+    def receiving(self) -> bool:
+        """A multi-frame transfer (a RawCommand of more than four ESCs) has begun and waits for its next frames."""
+        return self._node.receiving
+
     def _started(self, now_s: float) -> None:
         if self._node.start(now_s):
             self._status.start(now_s)

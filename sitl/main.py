@@ -84,6 +84,10 @@ FIRST_ANSWER_RESEND_S = 1.0
 RESYNC_QUIET_S = 0.02
 #: longest single wait, so that a signal is acted on promptly
 MAX_WAIT_S = 0.1
+#: lockstep: wall seconds the bus is polled without sleeping once a RawCommand's first frame is in: its
+#: next frames are microseconds behind, and a sleep per frame costs a wake-up of this process per frame
+#: (the sender pays for it in its send, on the tick's critical path)
+ANSWER_SPIN_S = 0.0002
 OVERRUN_REPORT_PERIOD_S = 10.0
 
 
@@ -274,6 +278,10 @@ class PlantRunner:
                 limit = resend_at - now if first else gate.time_left(now)
                 self.esc.wait(min(max(limit, 0.0), MAX_WAIT_S))
                 esc.poll(plant.time_s)
+                if esc.receiving:
+                    spin_end = time.perf_counter() + ANSWER_SPIN_S
+                    while gate.phase is LockstepPhase.WAITING and esc.receiving and time.perf_counter() < spin_end:
+                        esc.poll(plant.time_s)
                 if gate.phase is not LockstepPhase.WAITING:
                     break
                 now = time.monotonic()

@@ -150,3 +150,15 @@ def test_node_ids_must_be_given_and_distinct(buses, ids):
 def test_node_id_outside_1_to_127_is_refused():
     with pytest.raises(ValueError, match="1..127"):
         identity(128)
+
+
+def test_receiving_says_a_multi_frame_transfer_has_begun_until_its_last_frame(buses):
+    mine, other = buses
+    node = make(mine)
+    frames = raw_command_frames(list(range(8)), source_node_id=10, transfer_id=0)
+    assert len(frames) > 1 and not node.receiving
+    other.send(frames[:1])
+    assert list(node.poll(0.0)) == [] and node.receiving
+    other.send(frames[1:])
+    got = list(node.poll(0.0))
+    assert [tuple(i.message.values) for i in got] == [tuple(range(8))] and not node.receiving
