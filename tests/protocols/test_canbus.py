@@ -128,6 +128,18 @@ def test_default_falls_back_to_multicast_when_socketcan_cannot_open():
         opened.close()  # idempotent
 
 
+def _receive(port, *, frames_read, timeout_s=5.0):
+    """What ``port`` hands out until it has read ``frames_read`` frames off the bus (or the timeout)."""
+    got = []
+    deadline = time.monotonic() + timeout_s
+    while port.frames_read < frames_read and time.monotonic() < deadline:
+        if (frame := port.receive()) is None:
+            time.sleep(0.001)
+        else:
+            got.append(frame)
+    return got
+
+
 def test_port_drops_own_echoes_and_records_sent_and_foreign_frames_once_in_candump_format(tmp_path):
     path = str(tmp_path / "bus.log")
     port = udp_port()
@@ -137,13 +149,7 @@ def test_port_drops_own_echoes_and_records_sent_and_foreign_frames_once_in_candu
         me = CanPort(opened.bus, recorder=opened.recorder, own_node_ids=(10,))
         me.send(raw_command_frames(range(8), source_node_id=10, transfer_id=1))
         CanPort(peer.bus).send(raw_command_frames([5], source_node_id=11, transfer_id=0))
-        got = []
-        deadline = time.monotonic() + 5.0
-        while me.frames_read < 4 and time.monotonic() < deadline:
-            if (frame := me.receive()) is None:
-                time.sleep(0.001)
-            else:
-                got.append(frame)
+        got = _receive(me, frames_read=4)
     finally:
         opened.close()
         peer.close()
@@ -185,13 +191,7 @@ def test_port_on_the_multicast_bus_skips_other_own_ids_fd_and_standard_frames_wi
         tool.send(can.Message(arbitration_id=0x1000000B, data=bytes(12), is_extended_id=True, is_fd=True))
         tool.send(can.Message(arbitration_id=0x1000000A, data=b"\x02", is_extended_id=True))  # "node 10": ours
         CanPort(tool).send(raw_command_frames([5], source_node_id=11, transfer_id=0))
-        got = []
-        deadline = time.monotonic() + 5.0
-        while me.frames_read < 4 and time.monotonic() < deadline:
-            if (frame := me.receive()) is None:
-                time.sleep(0.001)
-            else:
-                got.append(frame)
+        got = _receive(me, frames_read=4)
     finally:
         opened.close()
         tool.shutdown()

@@ -146,15 +146,20 @@ def test_can_filters_apply(open_buses, bus_kwargs):
     assert b.recv(2.0).arbitration_id == 0x100
 
 
-def test_malformed_datagrams_are_counted_and_dropped_and_the_bus_goes_on(open_buses, bus_kwargs):
-    bus = open_buses(**bus_kwargs)
+def send_raw(bus_kwargs, *datagrams: bytes) -> None:
+    """Datagrams onto the test's bus from a plain socket on loopback, as any program could send them."""
     group = (f"239.65.82.{bus_kwargs['channel']}", bus_kwargs["port"])
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as raw:
         raw.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton("127.0.0.1"))
         raw.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 0)
-        for junk in (b"\x00", struct.pack("<HHHI", 0x1111, 0, 0, 0), with_crc(0, 1 << 31, bytes(10)),
-                     struct.pack("<HHHI", MAGIC, 0, 0, 1 << 31), encode(frame(0x77, b"ok"))):
-            raw.sendto(junk, group)
+        for datagram in datagrams:
+            raw.sendto(datagram, group)
+
+
+def test_malformed_datagrams_are_counted_and_dropped_and_the_bus_goes_on(open_buses, bus_kwargs):
+    bus = open_buses(**bus_kwargs)
+    send_raw(bus_kwargs, b"\x00", struct.pack("<HHHI", 0x1111, 0, 0, 0), with_crc(0, 1 << 31, bytes(10)),
+             struct.pack("<HHHI", MAGIC, 0, 0, 1 << 31), encode(frame(0x77, b"ok")))
     got = bus.recv(2.0)
     assert bytes(got.data) == b"ok"
     assert (bus.framing_errors, bus.crc_errors) == (3, 1)
@@ -180,12 +185,7 @@ def test_frame_level_send_and_receive_carry_the_same_datagrams_as_messages(open_
 
 def test_frame_level_receive_counts_and_drops_malformed_datagrams(open_buses, bus_kwargs):
     bus = open_buses(**bus_kwargs)
-    group = (f"239.65.82.{bus_kwargs['channel']}", bus_kwargs["port"])
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as raw:
-        raw.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton("127.0.0.1"))
-        raw.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, 0)
-        for junk in (b"\x00", with_crc(0, 1 << 31, bytes(10)), encode(frame(0x77, b"ok"))):
-            raw.sendto(junk, group)
+    send_raw(bus_kwargs, b"\x00", with_crc(0, 1 << 31, bytes(10)), encode(frame(0x77, b"ok")))
     _wait_readable(bus)
     import time
 
