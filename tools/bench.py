@@ -11,10 +11,13 @@ pause of this shared machine does not move it. Sections (``--only NAME``):
   and the one-way latency of a RawCommand from one process to another over
   udp_multicast (CLOCK_MONOTONIC is shared by the processes of one host).
 - stack: the whole stack (uuv-plant + uuv-autopilot, tools.stack) in lockstep,
-  armed in GUIDED holding a pose: simulated seconds per wall second at 100 Hz
-  and 400 Hz control (the plant's sensors on, the controller on the truth,
-  the EKF in the shadow); at 100 Hz also without sensors (ODOMETRY only) and
-  flying on the estimate, in the same run.
+  armed in GUIDED holding a pose, as uuv-sim runs it by default (its log rate):
+  simulated seconds per wall second at 100 Hz and 400 Hz control (the plant's
+  sensors on, the controller on the truth, the EKF in the shadow), the CPU per
+  tick of each process and where a tick goes (tools.lockstep_bench); at 100 Hz
+  also with a log row every period, on python-can's udp_multicast, without
+  sensors (ODOMETRY only) and flying on the estimate, in the same run; with
+  ``--against REV`` also git revision REV's stack, in turn with this tree's.
 - realtime: the whole stack in real time at 100 Hz and 400 Hz, with the
   machine otherwise idle and with a busy-loop process competing for a core:
   the achieved rate and the error of each control period against the
@@ -271,8 +274,9 @@ class _StackSession:
 
     def __init__(self, *, clock: str, rate_hz: float, vehicle: str = "bluerov2_heavy", listen: bool = False,
                  plant_args: tuple[str, ...] = (), state: str | None = None, bus: str = "dronecan_mcast",
-                 repo: Path | None = None) -> None:
-        """bus: the interface, on a private port; repo: run the processes of that source tree instead of this one."""
+                 repo: Path | None = None, log_rate_hz: float | None = None) -> None:
+        """bus: the interface, on a private port; repo: run the processes of that source tree instead of this one;
+        log_rate_hz: controller, navigation and truth log rows per simulated second (None: every period)."""
         import tempfile
 
         from tools.stack import BusChoice, Stack, StackConfig, free_udp_port
@@ -283,7 +287,8 @@ class _StackSession:
         env = () if repo is None else (("PYTHONPATH", str(repo)),)
         self.stack = Stack(StackConfig(log_dir=Path(self._tmp.name), vehicle=vehicle, clock=clock, rate_hz=rate_hz,
                                        bus=self.bus_choice, gcs_links=(f"udpout:127.0.0.1:{self.gcs_port}",),
-                                       plant_args=("--initial-depth", "2", *plant_args), state=state, env=env))
+                                       plant_args=("--initial-depth", "2", *plant_args), state=state, env=env,
+                                       log_rate_hz=log_rate_hz))
         self.listen = listen
         self.gcs = None
         self.bus = None
@@ -412,12 +417,16 @@ def _budget_figures(stderr: dict[str, str]) -> list[Figure]:
 
 
 def stack_figures() -> list[Figure]:
-    runs = [_lockstep_run(100.0)]
+    """The lockstep stack as uuv-sim runs it by default (its log rate), and variants of it, one at a time."""
+    from tools.sim import DEFAULT_LOG_RATE_HZ
+
+    defaults = {"log_rate_hz": DEFAULT_LOG_RATE_HZ}
+    runs = [_lockstep_run(100.0, **defaults)]
     baseline: list[LockstepRun] = []
     if AGAINST is not None:
-        runs, baseline = _race(AGAINST, runs)
-    out = [Figure("stack", "lockstep whole stack, 100 Hz control, armed GUIDED hold (BlueROV2 Heavy)",
-                  _median_speed(runs), "sim s/wall s", ">= 20 at 100 Hz")]
+        runs, baseline = _race(AGAINST, runs, defaults)
+    out = [Figure("stack", "lockstep whole stack, 100 Hz control, armed GUIDED hold (BlueROV2 Heavy), uuv-sim's "
+                           "defaults", _median_speed(runs), "sim s/wall s", ">= 20 at 100 Hz")]
     out += _cpu_figures(runs, "")
     if baseline:
         out.append(Figure("stack", f"  the same at {AGAINST} (its default bus), in turn with this tree",
@@ -426,14 +435,18 @@ def stack_figures() -> list[Figure]:
         out.append(Figure("stack", f"  speed-up against {AGAINST}", _median_speed(runs) / _median_speed(baseline), "x",
                           ">= 2"))
     out.extend(_budget_figures(runs[0].stderr))
+    out.append(Figure("stack", "  the same with a log row every control period (as uuv-sim --scenario logs)",
+                      _lockstep_speed(100.0), "sim s/wall s"))
     out.append(Figure("stack", "  the same on python-can's udp_multicast bus (the default before dronecan_mcast)",
-                      _lockstep_speed(100.0, bus="udp_multicast"), "sim s/wall s"))
+                      _lockstep_speed(100.0, bus="udp_multicast", **defaults), "sim s/wall s"))
     for rate in _rates()[1:]:
-        out.append(Figure("stack", f"  the same at {rate:.0f} Hz control", _lockstep_speed(rate), "sim s/wall s"))
+        out.append(Figure("stack", f"  the same at {rate:.0f} Hz control", _lockstep_speed(rate, **defaults),
+                          "sim s/wall s"))
     out.append(Figure("stack", "  the same at 100 Hz, ODOMETRY only (plant --no-sensors, no EKF)",
-                      _lockstep_speed(100.0, plant_args=("--no-sensors",)), "sim s/wall s"))
+                      _lockstep_speed(100.0, plant_args=("--no-sensors",), **defaults), "sim s/wall s"))
     out.append(Figure("stack", "  the same at 100 Hz, flying the estimate (--state estimate, floor at 20 m)",
-                      _lockstep_speed(100.0, plant_args=("--floor-depth", "20"), state="estimate"), "sim s/wall s"))
+                      _lockstep_speed(100.0, plant_args=("--floor-depth", "20"), state="estimate", **defaults),
+                      "sim s/wall s"))
     return out
 
 
@@ -447,7 +460,7 @@ def _cpu_figures(runs: list[LockstepRun], where: str) -> list[Figure]:
             for name in sorted(runs[0].cpu_us_per_tick)]
 
 
-def _race(rev: str, runs: list[LockstepRun]) -> tuple[list[LockstepRun], list[LockstepRun]]:
+def _race(rev: str, runs: list[LockstepRun], session: dict) -> tuple[list[LockstepRun], list[LockstepRun]]:
     """This tree's sessions and rev's, taken in turn (this tree's first one already run)."""
     from tools.lockstep_bench import default_bus, revision_tree
 
@@ -455,9 +468,9 @@ def _race(rev: str, runs: list[LockstepRun]) -> tuple[list[LockstepRun], list[Lo
     with revision_tree(rev) as tree:
         turns = 1 if QUICK else 3
         for turn in range(turns):
-            baseline.append(_lockstep_run(100.0, repo=tree, bus=default_bus(tree)))
+            baseline.append(_lockstep_run(100.0, repo=tree, bus=default_bus(tree), **session))
             if turn < turns - 1:
-                runs = [*runs, _lockstep_run(100.0)]
+                runs = [*runs, _lockstep_run(100.0, **session)]
     return runs, baseline
 
 
