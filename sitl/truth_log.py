@@ -24,8 +24,12 @@ stalled                         1 while lockstep waits in vain and thrust is zer
 ==============================  =====================================================  =======
 
 Floats are written with ``repr`` (shortest round trip), so a lockstep run
-repeated with the same seed gives a byte-identical file. The writer flushes at
-least once per wall second and on close (the plant closes it on SIGINT/SIGTERM).
+repeated with the same seed gives a byte-identical file. The writer flushes with
+the first row written ``flush_period_s`` (0.25 s) of wall time after the last
+flush, and on close (the plant closes it on SIGINT/SIGTERM): the launchers' status
+line reads the last flushed row once a second, and with a 1 s period rows 0.1 s
+apart (``--log-rate 10`` at 1x) were flushed every 1.0-1.1 s, so some reads saw the
+clock stand still.
 It can thin the rows out (one at most every ``min_period_s`` of simulated
 time: ``--log-rate``) and stop at ``max_bytes`` (``--log-max-mb``; whole rows
 only, the stop logged once).
@@ -89,7 +93,7 @@ def column_names(n_thrusters: int) -> tuple[str, ...]:
 class TruthLogWriter:
     """Appends rows to a truth log file; ``close()`` flushes and is idempotent."""
 
-    def __init__(self, path: str | os.PathLike[str], header: TruthLogHeader, *, flush_period_s: float = 1.0,
+    def __init__(self, path: str | os.PathLike[str], header: TruthLogHeader, *, flush_period_s: float = 0.25,
                  min_period_s: float = 0.0, max_bytes: int | None = None) -> None:
         if not (min_period_s >= 0.0 and math.isfinite(min_period_s)):
             raise ValueError(f"truth log period must be a finite number of seconds >= 0, got {min_period_s!r}")
