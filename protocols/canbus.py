@@ -297,8 +297,9 @@ class CanPort:
         self._admit = admit
         self.frames_read = 0
         # the multicast bus hands frames over without a can.Message each (half of a frame's cost); while
-        # recording, frames go through can.Message, which the recorder needs anyway
-        self._frames = bus if isinstance(bus, DroneCanMulticastBus) and recorder is None else None
+        # recording (the recorder needs can.Message) or filtering (python-can filters messages), through can.Message
+        self._frames = (bus if isinstance(bus, DroneCanMulticastBus) and recorder is None and bus.filters is None
+                        else None)
 
     def send(self, frames: Iterable[CanFrame]) -> int:
         """Send frames in order; return how many."""
@@ -351,7 +352,7 @@ class CanPort:
 
     def receive(self) -> CanFrame | None:
         """The next received DroneCAN frame of another node, or None at once when nothing is pending."""
-        if self._frames is not None and self._frames.filters is None:
+        if self._frames is not None:
             return self._receive_frame(self._frames)
         bus = self.bus
         recorder = self.recorder
